@@ -1,0 +1,27 @@
+"""The FastAPI application: routers, error handlers and OpenAPI metadata."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI
+
+from api.errors import install_error_handlers
+from api.routers import areas, bundles, health, jobs, logs, maps
+
+DESCRIPTION = """Fleetcast turns drive logs of a geo-fenced area into evaluated, versioned trajectory-prediction
+model bundles. Authenticate with `Authorization: Bearer <API key>`. Every error answers with
+`{"error", "message", "where"}`. Log and map formats: docs/log-format.md and docs/map-format.md."""
+
+
+def create_app() -> FastAPI:
+    app = FastAPI(title="Fleetcast API", version="1", description=DESCRIPTION)
+    install_error_handlers(app)
+    for module in (health, areas, maps, logs, bundles):
+        for name in ("router", "upload_router", "area_router"):
+            if hasattr(module, name):
+                app.include_router(getattr(module, name))
+    app.include_router(jobs.area_router)
+    app.include_router(jobs.router)
+    return app
+
+
+app = create_app()

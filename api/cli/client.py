@@ -1,0 +1,119 @@
+"""A small HTTP client for the REST API, used by the client verbs and the demo."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from core.errors import FleetcastError
+
+
+class ClientError(FleetcastError):
+    kind = "client_error"
+
+
+class FleetcastClient:
+    def __init__(self, url: str, key: str | None, timeout_s: float = 60.0) -> None:
+        headers = {"Authorization": f"Bearer {key}"} if key else {}
+        self.http = httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=timeout_s)
+
+    def close(self) -> None:
+        self.http.close()
+
+    def _check(self, resp: httpx.Response, ok: tuple[int, ...] = (200, 201, 202)) -> httpx.Response:
+        if resp.status_code not in ok:
+            try:
+                body = resp.json()
+                message = body.get("message", resp.text)
+            except ValueError:
+                message = resp.text
+            raise ClientError(f"{resp.request.method} {resp.request.url.path} → {resp.status_code}: {message}",
+                              status=resp.status_code)
+        return resp
+
+    def get(self, path: str, **kw: Any) -> Any:
+        return self._check(self.http.get(path, **kw)).json()
+
+    def post(self, path: str, json: Any = None, **kw: Any) -> Any:
+        return self._check(self.http.post(path, json=json, **kw)).json()
+
+    # Areas and maps
+    def areas(self) -> list[dict]:
+        return self.get("/v1/areas")
+
+    def ensure_area(self, name: str, geofence: list[list[float]], origin: tuple[float, float],
+                    description: str = "") -> dict:
+        resp = self.http.get(f"/v1/areas/{name}")
+        if resp.status_code == 200:
+            return resp.json()
+        return self.post("/v1/areas", {"name": name, "description": description, "geofence": geofence,
+                                       "origin_lat": origin[0], "origin_lon": origin[1]})
+
+    def upload_map(self, area: str, path: Path, fmt: str | None = None) -> dict:
+        params = {"format": fmt} if fmt else {}
+        with open(path, "rb") as fh:
+            return self._check(self.http.put(f"/v1/areas/{area}/map", content=fh, params=params)).json()
+
+    # Logs
+    def upload_log(self, area: str, path: Path, **topics: str) -> dict:
+        params = {"filename": Path(path).name, **{f"{k}_topic": v for k, v in topics.items() if v}}
+        with open(path, "rb") as fh:
+            return self._check(self.http.post(f"/v1/areas/{area}/logs", content=_chunks(fh), params=params)).json()
+
+    def wait_logs(self, area: str, ids: list[str], timeout_s: float = 300.0) -> list[dict]:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            logs = {row["id"]: row for row in self.get(f"/v1/areas/{area}/logs")}
+            mine = [logs[i] for i in ids]
+            if all(row["status"] in ("valid", "rejected") for row in mine):
+                return mine
+            if time.monotonic() > deadline:
+                raise ClientError("logs still not validated", pending=[r["id"] for r in mine])
+            time.sleep(0.3)
+
+    # Jobs
+    def start_job(self, area: str, **spec: Any) -> dict:
+        return self.post(f"/v1/areas/{area}/jobs", {k: v for k, v in spec.items() if v is not None})
+
+    def follow_job(self, job_id: str, on_update: Callable[[dict], None] | None = None,
+                   timeout_s: float = 3600.0, poll_s: float = 0.5) -> dict:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            job = self.get(f"/v1/jobs/{job_id}")
+            if on_update:
+                on_update(job)
+            if job["state"] in ("succeeded", "failed", "cancelled"):
+                return job
+            if time.monotonic() > deadline:
+                raise ClientError("job did not finish in time", job=job_id, state=job["state"])
+            time.sleep(poll_s)
+
+    # Bundles
+    def latest_bundle(self, area: str, etag: str | None = None) -> dict | None:
+        headers = {"If-None-Match": etag} if etag else {}
+        resp = self.http.get(f"/v1/areas/{area}/bundles/latest", headers=headers)
+        if resp.status_code == 304:
+            return None
+        return self._check(resp).json()
+
+    def download_bundle(self, bundle_id: str, out: Path) -> Path:
+        tmp = out.with_suffix(out.suffix + ".part")
+        with self.http.stream("GET", f"/v1/bundles/{bundle_id}/archive") as resp:
+            self._check(resp)
+            with open(tmp, "wb") as fh:
+                for block in resp.iter_bytes():
+                    fh.write(block)
+        tmp.replace(out)
+        return out
+
+    def report(self, bundle_id: str) -> dict:
+        return self.get(f"/v1/bundles/{bundle_id}/report")
+
+
+def _chunks(fh, size: int = 1024 * 1024) -> Iterator[bytes]:  # noqa: ANN001
+    while block := fh.read(size):
+        yield block

@@ -1,0 +1,108 @@
+"""Client verbs: they speak HTTP to a Fleetcast server (FLEETCAST_URL, FLEETCAST_API_KEY)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import typer
+
+from api.cli.client import FleetcastClient
+from api.cli.render import JobProgressDisplay, console, print_report
+from storage.settings import get_settings
+
+jobs_app = typer.Typer(help="Start jobs.", no_args_is_help=True)
+
+URL = typer.Option(None, "--url", envvar="FLEETCAST_URL", help="Server URL [default: http://127.0.0.1:8000]")
+KEY = typer.Option(None, "--key", envvar="FLEETCAST_API_KEY",
+                   help="API key [default: the local admin key of `fleetcast serve`]")
+
+
+def client(url: str | None, key: str | None) -> FleetcastClient:
+    if key is None:
+        path = get_settings().bootstrap_admin_key_file
+        key = path.read_text().strip() if path and path.exists() else None
+    return FleetcastClient(url or os.environ.get("FLEETCAST_URL", "http://127.0.0.1:8000"), key)
+
+
+def areas(url: str | None = URL, key: str | None = KEY) -> None:
+    """List the areas this key can see."""
+    for a in client(url, key).areas():
+        console.print(f"{a['name']:<20} {a['description']}")
+
+
+def upload(
+    area: str = typer.Argument(...), files: list[Path] = typer.Argument(..., exists=True, dir_okay=False),
+    wait: bool = typer.Option(True, help="Wait until each log is validated"),
+    obstacles_topic: str | None = typer.Option(None), url: str | None = URL, key: str | None = KEY,
+) -> None:
+    """Upload MCAP drive logs to an area."""
+    c = client(url, key)
+    ids = []
+    for f in files:
+        row = c.upload_log(area, f, obstacles=obstacles_topic)
+        ids.append(row["id"])
+        console.print(f"uploaded {f.name}: log {row['id']} ({row['status']})")
+    if wait:
+        for row in c.wait_logs(area, ids):
+            reason = f" — {row['reason']}" if row["reason"] else ""
+            console.print(f"{row['filename']}: {row['status']}{reason}")
+
+
+def follow(c: FleetcastClient, job_id: str) -> dict:
+    with JobProgressDisplay() as display:
+        job = c.follow_job(job_id, display.update)
+    colour = {"succeeded": "green", "failed": "red"}.get(job["state"], "yellow")
+    console.print(f"job {job_id}: [{colour}]{job['state']}[/{colour}]" + (f" — {job['reason']}" if job["reason"] else ""))
+    return job
+
+
+@jobs_app.command("start")
+def jobs_start(
+    area: str = typer.Argument(...),
+    models: list[str] = typer.Option(None, "--model", help="Model name (repeatable)"),
+    eval_log: list[str] = typer.Option(None, "--eval-log", help="Held-out log id (repeatable)"),
+    config: str = typer.Option("{}", help="Config overrides as JSON"),
+    follow_it: bool = typer.Option(True, "--follow/--no-follow"), url: str | None = URL, key: str | None = KEY,
+) -> None:
+    """Start a job on the area's valid logs and follow its progress."""
+    c = client(url, key)
+    job = c.start_job(area, models=models or None, eval_log_ids=eval_log or None, config=json.loads(config))
+    console.print(f"job {job['id']} queued: {len(job['train_log_ids'])} training log(s), "
+                  f"{len(job['eval_log_ids'])} held out")
+    if follow_it:
+        job = follow(c, job["id"])
+        if job["state"] != "succeeded":
+            raise typer.Exit(1)
+
+
+def status(job_id: str = typer.Argument(...), url: str | None = URL, key: str | None = KEY) -> None:
+    """Follow a job with a progress display until it ends."""
+    if follow(client(url, key), job_id)["state"] != "succeeded":
+        raise typer.Exit(1)
+
+
+def pull(area: str = typer.Argument(...), out: Path = typer.Option(Path("."), help="Directory"),
+         url: str | None = URL, key: str | None = KEY) -> None:
+    """Download the area's latest bundle (verified against its manifest)."""
+    from core.bundles.archive import read_verified_bundle
+
+    c = client(url, key)
+    meta = c.latest_bundle(area)
+    out.mkdir(parents=True, exist_ok=True)
+    path = c.download_bundle(meta["id"], out / f"{area}-v{meta['version']}.tar")
+    manifest, _ = read_verified_bundle(path)
+    console.print(f"bundle v{manifest['version']} of {area} → {path} (sha256 {meta['sha256'][:16]}…, "
+                  f"{len(manifest['models'])} models, hashes verified)")
+
+
+def report(area: str = typer.Argument(...), as_json: bool = typer.Option(False, "--json"),
+           url: str | None = URL, key: str | None = KEY) -> None:
+    """Print the metric report of the area's latest bundle."""
+    c = client(url, key)
+    rep = c.report(c.latest_bundle(area)["id"])
+    if as_json:
+        print(json.dumps(rep, indent=2))
+    else:
+        print_report(rep)

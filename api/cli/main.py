@@ -1,0 +1,44 @@
+"""The `fleetcast` console script."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from api.cli import client_cmds, demo, server
+
+app = typer.Typer(help="Fleetcast: prediction training-as-a-service for autonomous-driving fleets.",
+                  no_args_is_help=True, pretty_exceptions_show_locals=False)
+import_app = typer.Typer(help="Turn public datasets into logs and maps that follow the contracts.",
+                         no_args_is_help=True)
+
+app.command()(server.serve)
+app.command()(server.worker)
+app.command()(server.migrate)
+app.add_typer(server.keys_app, name="keys")
+app.command()(client_cmds.areas)
+app.command()(client_cmds.upload)
+app.add_typer(client_cmds.jobs_app, name="jobs")
+app.command()(client_cmds.status)
+app.command()(client_cmds.pull)
+app.command()(client_cmds.report)
+app.command()(demo.demo)
+app.add_typer(import_app, name="import")
+
+
+@import_app.command("commonroad")
+def import_commonroad(
+    files: list[Path] = typer.Argument(..., exists=True, dir_okay=False, help="CommonRoad 2020a XML(.gz) files"),
+    out: Path = typer.Option(..., "--out", help="Output directory"),
+    encoding: str = typer.Option("json", help="Message encoding of the logs: json or protobuf"),
+) -> None:
+    """Scenarios → one area map per map id (aligned to one frame) plus one log per scenario."""
+    from core.importers.commonroad_scenarios import import_commonroad as run
+
+    for area in run(sorted(files), out, encoding=encoding):
+        typer.echo(f"{area}")
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,71 @@
+"""Terminal rendering of job progress and metric reports (rich)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+console = Console()
+
+
+class JobProgressDisplay:
+    """One progress bar per stage, updated from `GET /v1/jobs/{id}` polls."""
+
+    def __init__(self) -> None:
+        self.progress = Progress(TextColumn("{task.fields[stage]:<9}"), BarColumn(), TaskProgressColumn(),
+                                 TextColumn("{task.fields[state]:<10} {task.fields[info]}"), TimeElapsedColumn(),
+                                 console=console)
+        self.tasks: dict[str, Any] = {}
+
+    def __enter__(self) -> JobProgressDisplay:
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.__exit__(*exc)
+
+    def update(self, job: dict) -> None:
+        for st in job["stages"]:
+            info = ", ".join(f"{k}={v}" for k, v in st["counters"].items() if not isinstance(v, dict | list))
+            if st["reason"]:
+                info = st["reason"]
+            if st["name"] not in self.tasks:
+                self.tasks[st["name"]] = self.progress.add_task("", total=1.0, stage=st["name"],
+                                                                state=st["state"], info=info)
+            self.progress.update(self.tasks[st["name"]], completed=st["progress"], state=st["state"],
+                                 info=info[:70])
+
+
+def _fmt(v: float | None) -> str:
+    return "—" if v is None else f"{v:.2f}"
+
+
+def print_report(report: dict) -> None:
+    console.print(f"[bold]Area {report['area']} — bundle v{report['bundle_version']}[/bold] "
+                  f"(job {report['job_id']}, code {report['code_version']})")
+    split = report["split"]
+    console.print(f"Split by log: {len(split['train_logs'])} training, {len(split['eval_logs'])} held out: "
+                  + ", ".join(r["road_test_id"] for r in split["eval_logs"]))
+    console.print(f"Evaluation windows: {report['evaluation']['windows']} "
+                  f"(one per obstacle every {report['evaluation']['stride_steps'] / 10:g} s)")
+    for subset in ("overall", "moving"):
+        table = Table(title=f"ADE / FDE in metres — {subset}")
+        table.add_column("model")
+        horizons = [m["horizon_s"] for m in next(iter(report["metrics"].values()))[subset]]
+        for h in horizons:
+            table.add_column(f"ADE {h:g}s", justify="right")
+            table.add_column(f"FDE {h:g}s", justify="right")
+            table.add_column(f"n {h:g}s", justify="right")
+        for model, res in report["metrics"].items():
+            cells = []
+            for m in res[subset]:
+                cells += [_fmt(m["ade_m"]), _fmt(m["fde_m"]), str(m["count"])]
+            table.add_row(model, *cells)
+        console.print(table)
+    for model, t in report.get("tuning", {}).items():
+        if "chosen" in t:
+            console.print(f"Tuned {model}.{t['parameter']} = {t['chosen']} on {t['windows']} training windows "
+                          f"({t['objective']})")

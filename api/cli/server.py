@@ -1,0 +1,146 @@
+"""Server verbs: serve (API plus, by default, a worker), worker, migrate, keys."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from storage.settings import get_settings
+
+console = Console()
+keys_app = typer.Typer(help="Manage API keys (direct database access; run on the server).", no_args_is_help=True)
+
+
+def prepare_service(migrate: bool = True) -> str | None:
+    """Embedded start-up: migrate, clean partial uploads, and create the first admin key once.
+    Returns the new admin key if one was created now."""
+    from api.services.uploads import clean_spool
+    from storage.db import session_scope
+    from storage.keys import create_key, list_keys
+    from storage.migrate import upgrade_to_head
+
+    settings = get_settings()
+    settings.home_dir.mkdir(parents=True, exist_ok=True)
+    if migrate:
+        upgrade_to_head(settings.database_url)
+    clean_spool(settings.home_dir)
+    if settings.storage_backend == "local":
+        from storage.blobs import get_blob_store
+
+        get_blob_store().clean_temporaries()
+    with session_scope() as s:
+        if list_keys(s):
+            return None
+        _, token = create_key(s, "admin", ["*"], name="bootstrap admin")
+    key_file = settings.bootstrap_admin_key_file
+    key_file.parent.mkdir(parents=True, exist_ok=True)
+    key_file.write_text(token + "\n")
+    key_file.chmod(0o600)
+    return token
+
+
+def worker_command(queues: str, concurrency: int, loglevel: str = "info") -> list[str]:
+    return [sys.executable, "-m", "celery", "-A", "workers.celery_app:celery_app", "worker",
+            "-Q", queues, "--concurrency", str(concurrency), "--loglevel", loglevel, "--without-gossip",
+            "--without-mingle"]
+
+
+def serve(
+    host: str = typer.Option("127.0.0.1", help="Interface to bind"),
+    port: int = typer.Option(8000, help="Port"),
+    worker: bool = typer.Option(True, "--worker/--no-worker", help="Also run a worker (embedded setup)"),
+    migrate: bool = typer.Option(True, "--migrate/--no-migrate", help="Run migrations first"),
+    concurrency: int = typer.Option(1, help="Embedded worker processes"),
+) -> None:
+    """Start the API (and an embedded worker). Prints the URL and, on first start, the admin key."""
+    import uvicorn
+
+    settings = get_settings()
+    token = prepare_service(migrate=migrate)
+    url = f"http://{host}:{port}"
+    console.print(f"[bold green]Fleetcast[/bold green] serving at {url}  (docs: {url}/docs)")
+    console.print(f"database {settings.database_url}  broker {settings.broker_url}  "
+                  f"storage {settings.storage_backend}:{settings.storage_dir if settings.storage_backend == 'local' else settings.s3_bucket}")
+    if token:
+        console.print(f"[bold yellow]Admin API key (shown once, also in {settings.bootstrap_admin_key_file}):"
+                      f"[/bold yellow] {token}")
+    proc = None
+    if worker:
+        proc = subprocess.Popen(worker_command("cpu,gpu", concurrency, "warning"), env=os.environ.copy())
+    try:
+        uvicorn.run("api.app:app", host=host, port=port, log_level="warning")
+    finally:
+        if proc is not None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def worker(
+    queues: str = typer.Option("cpu", help="Comma-separated queues: cpu, gpu"),
+    concurrency: int = typer.Option(1, help="Worker processes"),
+    loglevel: str = typer.Option("info"),
+) -> None:
+    """Run a Celery worker on the given queues (prefetch 1, late acks)."""
+    os.execv(sys.executable, worker_command(queues, concurrency, loglevel))
+
+
+def migrate() -> None:
+    """Apply database migrations up to the latest revision."""
+    from storage.migrate import upgrade_to_head
+
+    upgrade_to_head(get_settings().database_url)
+    console.print("database is at the latest revision")
+
+
+@keys_app.command("create")
+def keys_create(
+    role: str = typer.Option(..., help="admin, uploader or vehicle"),
+    areas: str = typer.Option(..., help="Comma-separated area names, or '*' for all"),
+    name: str = typer.Option("", help="A label for this key"),
+) -> None:
+    """Create a key and print it once; only its hash is stored."""
+    from storage.db import session_scope
+    from storage.keys import create_key
+
+    with session_scope() as s:
+        row, token = create_key(s, role, [a.strip() for a in areas.split(",") if a.strip()], name)
+        console.print(f"key id {row.id}  prefix {row.prefix}  role {row.role}  areas {','.join(row.areas)}")
+    print(token)
+
+
+@keys_app.command("list")
+def keys_list() -> None:
+    from storage.db import session_scope
+    from storage.keys import list_keys
+
+    table = Table("id", "prefix", "name", "role", "areas", "created", "revoked")
+    with session_scope() as s:
+        for k in list_keys(s):
+            table.add_row(k.id, k.prefix, k.name, k.role, ",".join(k.areas), k.created_at.isoformat(timespec="seconds"),
+                          k.revoked_at.isoformat(timespec="seconds") if k.revoked_at else "")
+    console.print(table)
+
+
+@keys_app.command("revoke")
+def keys_revoke(key: str = typer.Argument(..., help="Key id or prefix")) -> None:
+    from storage.db import session_scope
+    from storage.keys import revoke_key
+
+    with session_scope() as s:
+        row = revoke_key(s, key)
+        console.print(f"revoked key {row.id} ({row.prefix})")
+
+
+def default_key(settings_home: Path) -> str | None:
+    path = settings_home / "admin-key.txt"
+    return path.read_text().strip() if path.exists() else None

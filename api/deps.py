@@ -1,0 +1,74 @@
+"""Dependencies: the database session (the request owns the transaction), the caller's key, and area
+scoping. Out-of-scope areas answer exactly like missing ones, so a key never learns what else exists."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, Header
+from sqlalchemy.orm import Session
+
+from api.errors import ApiError, not_found
+from storage import repositories as repo
+from storage.db import new_session
+from storage.keys import authenticate
+from storage.models import Area
+from storage.settings import Settings, get_settings
+
+
+def get_session() -> Iterator[Session]:
+    session = new_session()
+    try:
+        yield session
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    finally:
+        session.close()
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+
+
+@dataclass(frozen=True, slots=True)
+class Principal:
+    key_id: str
+    role: str
+    areas: tuple[str, ...]
+
+    def sees(self, area_name: str) -> bool:
+        return "*" in self.areas or area_name in self.areas
+
+    def require(self, *roles: str) -> None:
+        if self.role not in roles:
+            raise ApiError(403, "forbidden", f"a {self.role} key cannot do this; it needs role {' or '.join(roles)}")
+
+
+def get_principal(
+    session: SessionDep,
+    authorization: Annotated[str | None, Header()] = None,
+    x_api_key: Annotated[str | None, Header()] = None,
+) -> Principal:
+    token = x_api_key
+    if authorization and authorization.lower().startswith("bearer "):
+        token = authorization[7:].strip()
+    if not token:
+        raise ApiError(401, "unauthorized", "missing API key: send 'Authorization: Bearer <key>'")
+    row = authenticate(session, token)
+    if row is None:
+        raise ApiError(401, "unauthorized", "invalid or revoked API key")
+    return Principal(row.id, row.role, tuple(row.areas))
+
+
+PrincipalDep = Annotated[Principal, Depends(get_principal)]
+
+
+def visible_area(session: Session, principal: Principal, name: str) -> Area:
+    area = repo.area_by_name(session, name)
+    if area is None or not principal.sees(area.name):
+        raise not_found("area", name)
+    return area

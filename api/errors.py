@@ -1,0 +1,53 @@
+"""HTTP errors: every error answers with a JSON body a person can act on."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from core.errors import ConfigError, FleetcastError, LogRejected, MapImportError
+from storage.blobs import StorageError
+
+
+class ApiError(Exception):
+    def __init__(self, status: int, error: str, message: str, **where: Any) -> None:
+        self.status, self.error, self.message, self.where = status, error, message, where
+        super().__init__(message)
+
+
+def not_found(what: str, ident: str) -> ApiError:
+    return ApiError(404, "not_found", f"{what} {ident!r} not found (or not visible to this key)")
+
+
+_DOMAIN_STATUS = {ConfigError: 422, MapImportError: 422, LogRejected: 422, StorageError: 503}
+
+
+def _body(error: str, message: str, where: dict[str, Any] | None = None) -> dict[str, Any]:
+    return {"error": error, "message": message, "where": where or {}}
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(ApiError)
+    async def _api_error(_req: Request, exc: ApiError) -> JSONResponse:
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        return JSONResponse(_body(exc.error, exc.message, exc.where), status_code=exc.status, headers=headers)
+
+    @app.exception_handler(FleetcastError)
+    async def _domain_error(_req: Request, exc: FleetcastError) -> JSONResponse:
+        status = next((code for cls, code in _DOMAIN_STATUS.items() if isinstance(exc, cls)), 400)
+        return JSONResponse(exc.to_dict(), status_code=status)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_req: Request, exc: RequestValidationError) -> JSONResponse:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e.get('loc', []))}: {e.get('msg')}" for e in exc.errors()
+        )
+        return JSONResponse(_body("invalid_request", f"request is invalid: {problems}"), status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_req: Request, exc: StarletteHTTPException) -> JSONResponse:
+        return JSONResponse(_body("http_error", str(exc.detail)), status_code=exc.status_code)

@@ -1,0 +1,57 @@
+"""Jobs: start the pipeline on an area's logs, follow its stages, cancel and retry."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from api.deps import Principal, PrincipalDep, SessionDep, SettingsDep, visible_area
+from api.errors import not_found
+from api.schemas import JobCreate, JobPublic
+from api.services import jobs as service
+from storage import repositories as repo
+from storage.models import Job
+
+area_router = APIRouter(prefix="/v1/areas/{area}/jobs", tags=["jobs"])
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+
+
+@area_router.post("", response_model=JobPublic, status_code=202)
+def start_job(area: str, body: JobCreate, session: SessionDep, principal: PrincipalDep,
+              settings: SettingsDep) -> JobPublic:
+    principal.require("admin", "uploader")
+    row_area = visible_area(session, principal, area)
+    job = service.create_job(session, settings, row_area, body)
+    return service.job_public(job, row_area.name)
+
+
+@area_router.get("", response_model=list[JobPublic])
+def list_jobs(area: str, session: SessionDep, principal: PrincipalDep) -> list[JobPublic]:
+    principal.require("admin", "uploader")
+    row_area = visible_area(session, principal, area)
+    return [service.job_public(j, row_area.name) for j in repo.list_jobs(session, row_area.id)]
+
+
+def _visible_job(session, principal: Principal, job_id: str) -> tuple[Job, str]:  # noqa: ANN001
+    job = repo.job_by_id(session, job_id)
+    area = repo.area_by_id(session, job.area_id) if job else None
+    if job is None or area is None or not principal.sees(area.name) or principal.role == "vehicle":
+        raise not_found("job", job_id)
+    return job, area.name
+
+
+@router.get("/{job_id}", response_model=JobPublic)
+def get_job(job_id: str, session: SessionDep, principal: PrincipalDep) -> JobPublic:
+    job, area_name = _visible_job(session, principal, job_id)
+    return service.job_public(job, area_name)
+
+
+@router.post("/{job_id}/cancel", response_model=JobPublic)
+def cancel_job(job_id: str, session: SessionDep, principal: PrincipalDep) -> JobPublic:
+    job, area_name = _visible_job(session, principal, job_id)
+    return service.job_public(service.cancel_job(session, job), area_name)
+
+
+@router.post("/{job_id}/retry", response_model=JobPublic, status_code=202)
+def retry_job(job_id: str, session: SessionDep, principal: PrincipalDep, settings: SettingsDep) -> JobPublic:
+    job, area_name = _visible_job(session, principal, job_id)
+    return service.job_public(service.retry_job(session, settings, job), area_name)

@@ -1,0 +1,128 @@
+"""Request and response bodies of REST API v1 (the OpenAPI at /openapi.json is generated from these)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
+
+
+class TopicsModel(BaseModel):
+    obstacles: str = "/perception/obstacles"
+    pose: str = "/localization/pose"
+    plan: str = "/planning/trajectory"
+    metadata: str = "/metadata"
+
+
+class AreaBase(BaseModel):
+    description: str = Field("", max_length=2000)
+    geofence: list[tuple[float, float]] = Field(
+        ..., min_length=3, max_length=10000,
+        description="Geofence polygon, WGS84 [lon, lat] pairs (exterior ring; closing point optional)")
+    origin_lat: float = Field(..., ge=-90, le=90, description="WGS84 latitude of the map frame's origin")
+    origin_lon: float = Field(..., ge=-180, le=180, description="WGS84 longitude of the map frame's origin")
+    topics: TopicsModel = Field(default_factory=TopicsModel, description="Default topics of this area's logs")
+
+    @field_validator("geofence")
+    @classmethod
+    def _wgs84(cls, ring: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        for i, (lon, lat) in enumerate(ring):
+            if not (-180 <= lon <= 180 and -90 <= lat <= 90):
+                raise ValueError(f"point {i} ({lon}, {lat}) is not a WGS84 [lon, lat] pair")
+        return ring
+
+
+class AreaCreate(AreaBase):
+    name: str = Field(..., pattern=NAME_PATTERN, description="Lowercase slug, unique")
+
+
+class AreaPublic(AreaBase):
+    model_config = ConfigDict(from_attributes=True)
+    id: str
+    name: str
+    created_at: datetime
+
+
+class MapVersionPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: str
+    version: int
+    source_format: str
+    sha256: str
+    summary: dict[str, Any]
+    created_at: datetime
+
+
+class LogPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: str
+    sha256: str
+    size_bytes: int
+    filename: str
+    status: Literal["received", "validating", "valid", "rejected"]
+    reason: str | None
+    stats: dict[str, Any]
+    road_test_id: str
+    topics: dict[str, Any]
+    created_at: datetime
+
+
+class JobCreate(BaseModel):
+    log_ids: list[str] | None = Field(None, description="Logs to use; default: all valid logs of the area")
+    eval_log_ids: list[str] | None = Field(
+        None, description="Held-out logs for evaluation (the split is by log). Default: eval_fraction of them")
+    eval_fraction: float = Field(0.25, gt=0, lt=1)
+    stages: list[str] | None = Field(
+        None, description="A prefix of validate, annotate, extract, train, tune, evaluate, package; default all")
+    models: list[str] | None = Field(None, description="Model names; default constant_velocity and kalman")
+    config: dict[str, Any] = Field(default_factory=dict, description="Overrides by section (see docs/api.md)")
+
+
+class StagePublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    name: str
+    state: str
+    progress: float
+    counters: dict[str, Any]
+    reason: str | None
+    attempts: int
+    started_at: datetime | None
+    finished_at: datetime | None
+    duration_s: float | None = None
+
+
+class JobPublic(BaseModel):
+    id: str
+    area: str
+    state: Literal["queued", "running", "succeeded", "failed", "cancelled"]
+    reason: str | None
+    progress: float
+    stages: list[StagePublic]
+    train_log_ids: list[str]
+    eval_log_ids: list[str]
+    models: list[str]
+    bundle_id: str | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+class BundlePublic(BaseModel):
+    id: str
+    area: str
+    version: int
+    job_id: str
+    sha256: str
+    size_bytes: int
+    created_at: datetime
+    archive_url: str
+    report_url: str
+    manifest: dict[str, Any]
+
+
+class Health(BaseModel):
+    status: str
+    checks: dict[str, str] = Field(default_factory=dict)

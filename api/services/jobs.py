@@ -1,0 +1,106 @@
+"""Job creation, cancel and retry. The request owns the transaction; the chain is enqueued only after
+the job's rows are committed, so a worker never sees a job that is not there yet."""
+
+from __future__ import annotations
+
+import math
+
+from sqlalchemy.orm import Session
+
+from api.errors import ApiError
+from api.schemas import JobCreate, JobPublic, StagePublic
+from core.pipeline.config import STAGES, job_config
+from storage import repositories as repo
+from storage.models import Area, Job, JobStage
+from storage.settings import Settings
+from workers.pipeline import enqueue_job
+
+
+def _split(session: Session, area: Area, body: JobCreate) -> tuple[list[str], list[str]]:
+    valid = {r.id: r for r in repo.list_logs(session, area.id, status="valid")}
+    chosen = body.log_ids if body.log_ids is not None else sorted(valid, key=lambda i: valid[i].sha256)
+    rows = repo.logs_by_ids(session, list(chosen) + list(body.eval_log_ids or []))
+    for log_id in list(chosen) + list(body.eval_log_ids or []):
+        row = rows.get(log_id)
+        if row is None or row.area_id != area.id:
+            raise ApiError(422, "invalid_job", f"log {log_id!r} is not a log of area {area.name!r}")
+        if row.status != "valid":
+            raise ApiError(422, "invalid_job", f"log {log_id!r} is {row.status}, not valid"
+                           + (f": {row.reason}" if row.reason else ""))
+    if body.eval_log_ids is not None:
+        eval_ids = list(dict.fromkeys(body.eval_log_ids))
+        train_ids = [i for i in chosen if i not in set(eval_ids)]
+    else:
+        ordered = sorted(dict.fromkeys(chosen), key=lambda i: rows[i].sha256)
+        n_eval = max(1, math.ceil(len(ordered) * body.eval_fraction)) if len(ordered) > 1 else 0
+        train_ids, eval_ids = ordered[: len(ordered) - n_eval], ordered[len(ordered) - n_eval:]
+    if not train_ids or not eval_ids:
+        raise ApiError(422, "invalid_job", f"a job needs at least one training and one held-out log; "
+                       f"area {area.name!r} has {len(valid)} valid log(s) and this split gives "
+                       f"{len(train_ids)} for training and {len(eval_ids)} for evaluation")
+    return train_ids, eval_ids
+
+
+def _stages(requested: list[str] | None) -> list[str]:
+    if requested is None:
+        return list(STAGES)
+    if not requested or list(requested) != list(STAGES[: len(requested)]):
+        raise ApiError(422, "invalid_job", f"stages must be a prefix of {', '.join(STAGES)}; got {requested}")
+    return list(requested)
+
+
+def create_job(session: Session, settings: Settings, area: Area, body: JobCreate) -> Job:
+    stages = _stages(body.stages)
+    cfg = job_config(body.models, body.config)
+    train_ids, eval_ids = _split(session, area, body)
+    latest_map = repo.latest_map(session, area.id)
+    job = Job(area_id=area.id, state="queued", spec={
+        "train_log_ids": train_ids, "eval_log_ids": eval_ids, "stages": stages, "config": cfg.as_dict(),
+        "map_version_id": latest_map.id if latest_map else None,
+    })
+    job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
+    session.add(job)
+    session.commit()
+    enqueue_job(job.id, stages, settings)
+    return job
+
+
+def cancel_job(session: Session, job: Job) -> Job:
+    if job.state not in ("queued", "running"):
+        raise ApiError(409, "conflict", f"job is {job.state}; only queued or running jobs can be cancelled")
+    repo.set_job_state(session, job.id, "cancelled", reason="cancelled by request")
+    for st in job.stages:
+        if st.state in ("queued", "running"):
+            st.state = "cancelled"
+    session.commit()
+    session.refresh(job)
+    return job
+
+
+def retry_job(session: Session, settings: Settings, job: Job) -> Job:
+    if job.state not in ("failed", "cancelled"):
+        raise ApiError(409, "conflict", f"job is {job.state}; only failed or cancelled jobs can be retried")
+    remaining = [st for st in job.stages if st.state != "succeeded"]
+    for st in remaining:
+        st.state, st.reason, st.progress, st.finished_at = "queued", None, 0.0, None
+    job.state, job.reason, job.finished_at = "queued", None, None
+    session.commit()
+    enqueue_job(job.id, [st.name for st in remaining], settings)
+    session.refresh(job)
+    return job
+
+
+def job_public(job: Job, area_name: str) -> JobPublic:
+    stages = []
+    for st in job.stages:
+        pub = StagePublic.model_validate(st)
+        if st.started_at and st.finished_at:
+            pub.duration_s = (st.finished_at - st.started_at).total_seconds()
+        stages.append(pub)
+    progress = sum(st.progress for st in job.stages) / max(1, len(job.stages))
+    return JobPublic(
+        id=job.id, area=area_name, state=job.state, reason=job.reason, progress=progress, stages=stages,
+        train_log_ids=job.spec["train_log_ids"], eval_log_ids=job.spec["eval_log_ids"],
+        models=list(job.spec["config"]["models"]), bundle_id=job.bundle_id, created_at=job.created_at,
+        started_at=job.started_at, finished_at=job.finished_at,
+    )

@@ -1,0 +1,1 @@
+"""Model bundles: the versioned archive a vehicle pulls (docs/bundle-format.md)."""

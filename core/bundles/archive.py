@@ -1,0 +1,104 @@
+"""Building and verifying bundle archives.
+
+A bundle is a tar archive: `manifest.json` (canonical JSON), the model files it lists with their length
+and sha256, and `report.json`. Verification recomputes every hash, so a truncated or altered archive is
+refused before anything in it is used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tarfile
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from core.errors import BundleError
+
+MANIFEST_NAME = "manifest.json"
+REPORT_NAME = "report.json"
+BUNDLE_FORMAT_VERSION = 1
+
+
+def canonical_json(doc: Any) -> bytes:
+    return json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+
+
+def sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def sha256_file(path: Path, chunk: int = 1024 * 1024) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _add_bytes(tar: tarfile.TarFile, name: str, data: bytes) -> None:
+    info = tarfile.TarInfo(name)
+    info.size = len(data)
+    info.mtime = 0  # reproducible archives: the same content gives the same bytes
+    info.mode = 0o644
+    tar.addfile(info, io.BytesIO(data))
+
+
+def write_bundle(
+    out_path: Path, manifest: dict[str, Any], model_files: dict[str, bytes], report: dict[str, Any]
+) -> dict[str, Any]:
+    """Write the archive atomically; model entries in the manifest get path, length and sha256.
+
+    `manifest["models"]` maps model name → entry; each entry's `path` must be a key of `model_files`.
+    Returns the final manifest.
+    """
+    manifest = json.loads(json.dumps(manifest))
+    manifest["format_version"] = BUNDLE_FORMAT_VERSION
+    for name, entry in manifest.get("models", {}).items():
+        path = entry.get("path")
+        if path not in model_files:
+            raise BundleError("manifest names a model file that is not in the bundle", model=name, path=path)
+        entry["length"] = len(model_files[path])
+        entry["sha256"] = sha256_bytes(model_files[path])
+    report_bytes = canonical_json(report)
+    manifest["report"] = {"path": REPORT_NAME, "length": len(report_bytes), "sha256": sha256_bytes(report_bytes)}
+    out_path = Path(out_path)
+    fd, tmp = tempfile.mkstemp(dir=out_path.parent, prefix=".bundle-")
+    try:
+        with os.fdopen(fd, "wb") as fh, tarfile.open(fileobj=fh, mode="w") as tar:
+            _add_bytes(tar, MANIFEST_NAME, canonical_json(manifest))
+            for path in sorted(model_files):
+                _add_bytes(tar, path, model_files[path])
+            _add_bytes(tar, REPORT_NAME, report_bytes)
+        os.replace(tmp, out_path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return manifest
+
+
+def read_verified_bundle(path: Path) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """Open an archive, check every listed file's length and sha256; returns (manifest, files)."""
+    try:
+        with tarfile.open(path, mode="r:") as tar:
+            files: dict[str, bytes] = {}
+            for member in tar.getmembers():
+                if not member.isfile() or member.name.startswith("/") or ".." in member.name.split("/"):
+                    raise BundleError("bundle holds an unexpected entry", entry=member.name)
+                files[member.name] = tar.extractfile(member).read()
+    except (tarfile.TarError, OSError) as e:
+        raise BundleError(f"bundle archive unreadable: {e}", path=str(path)) from e
+    if MANIFEST_NAME not in files:
+        raise BundleError("bundle has no manifest.json", path=str(path))
+    manifest = json.loads(files[MANIFEST_NAME])
+    entries = dict(manifest.get("models", {}))
+    entries["__report__"] = manifest.get("report", {})
+    for name, entry in entries.items():
+        data = files.get(entry.get("path", ""))
+        if data is None:
+            raise BundleError("file listed in the manifest is missing", entry=name, path=entry.get("path"))
+        if len(data) != entry.get("length") or sha256_bytes(data) != entry.get("sha256"):
+            raise BundleError("file does not match its manifest hash", entry=name, path=entry.get("path"))
+    return manifest, files

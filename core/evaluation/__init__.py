@@ -1,0 +1,1 @@
+"""Result evaluation: ADE and FDE on held-out logs."""

@@ -1,0 +1,91 @@
+"""ADE / FDE at fixed horizons over evaluation windows.
+
+A window is one obstacle at one timestamp. Windows are taken every `stride_steps` along each track so
+that near-identical consecutive windows do not dominate; a horizon counts a window only when the
+ground truth covers that whole horizon (no partial futures), and 8 s is reported where logs reach it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TYPE_NAMES = {0: "vehicle", 1: "pedestrian", 2: "bicycle", 3: "unknown"}
+
+
+@dataclass(frozen=True, slots=True)
+class EvaluationConfig:
+    stride_steps: int = 10  # one window per obstacle per second
+    horizons_s: tuple[float, ...] = (1.0, 3.0, 8.0)
+    min_history_points: int = 2
+    moving_threshold_m: float = 1.0  # "moving": displaced more than this over 3 s
+    step_s: float = 0.1
+
+
+def select_windows(
+    timestamps_ns: np.ndarray, obstacle_ids: np.ndarray, history_valid: np.ndarray, cfg: EvaluationConfig
+) -> np.ndarray:
+    """Row indices of evaluation windows: every `stride_steps`-th sample of each track (by time)."""
+    order = np.lexsort((timestamps_ns, obstacle_ids))
+    ids_sorted = obstacle_ids[order]
+    starts = np.r_[0, np.flatnonzero(ids_sorted[1:] != ids_sorted[:-1]) + 1]
+    rank = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
+    enough_history = history_valid[order].sum(axis=1) >= cfg.min_history_points
+    keep = (rank % cfg.stride_steps == 0) & enough_history
+    return np.sort(order[keep])
+
+
+@dataclass(slots=True)
+class HorizonMetrics:
+    horizon_s: float
+    count: int
+    ade_m: float | None
+    fde_m: float | None
+
+    def as_dict(self) -> dict:
+        return {"horizon_s": self.horizon_s, "count": self.count, "ade_m": self.ade_m, "fde_m": self.fde_m}
+
+
+def horizon_metrics(
+    pred: np.ndarray, truth: np.ndarray, valid: np.ndarray, horizon_s: float, step_s: float
+) -> HorizonMetrics:
+    steps = int(round(horizon_s / step_s))
+    if truth.shape[1] < steps or pred.shape[1] < steps:
+        return HorizonMetrics(horizon_s, 0, None, None)
+    full = valid[:, :steps].all(axis=1)
+    if not full.any():
+        return HorizonMetrics(horizon_s, 0, None, None)
+    err = np.linalg.norm(pred[full, :steps] - truth[full, :steps], axis=-1)
+    return HorizonMetrics(horizon_s, int(full.sum()), float(err.mean()), float(err[:, -1].mean()))
+
+
+@dataclass(slots=True)
+class ModelEvaluation:
+    overall: list[HorizonMetrics] = field(default_factory=list)
+    by_type: dict[str, list[HorizonMetrics]] = field(default_factory=dict)
+    moving: list[HorizonMetrics] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {
+            "overall": [m.as_dict() for m in self.overall],
+            "moving": [m.as_dict() for m in self.moving],
+            "by_type": {k: [m.as_dict() for m in v] for k, v in self.by_type.items()},
+        }
+
+
+def evaluate_predictions(
+    pred: np.ndarray, truth: np.ndarray, valid: np.ndarray, types: np.ndarray, current_xy: np.ndarray,
+    cfg: EvaluationConfig,
+) -> ModelEvaluation:
+    def at_all(mask: np.ndarray) -> list[HorizonMetrics]:
+        return [horizon_metrics(pred[mask], truth[mask], valid[mask], h, cfg.step_s) for h in cfg.horizons_s]
+
+    everything = np.ones(len(pred), dtype=bool)
+    steps3 = int(round(3.0 / cfg.step_s))
+    disp = np.linalg.norm(truth[:, min(steps3, truth.shape[1]) - 1] - current_xy, axis=-1)
+    moving = valid[:, : min(steps3, valid.shape[1])].all(axis=1) & (disp > cfg.moving_threshold_m)
+    result = ModelEvaluation(overall=at_all(everything), moving=at_all(moving))
+    for code in np.unique(types):
+        result.by_type[TYPE_NAMES.get(int(code), "unknown")] = at_all(types == code)
+    return result

@@ -1,0 +1,75 @@
+"""FeatureTable: rows keyed by (road_test_id, obstacle_id, timestamp_ns) with named array columns."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.errors import FleetcastError
+
+
+@dataclass(slots=True)
+class FeatureTable:
+    road_test_id: str
+    obstacle_ids: np.ndarray  # (N,) unicode
+    timestamps_ns: np.ndarray  # (N,) int64
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.timestamps_ns)
+
+    def __post_init__(self) -> None:
+        n = len(self.timestamps_ns)
+        for name, col in self.columns.items():
+            if len(col) != n:
+                raise FleetcastError("feature column length differs from the key count", column=name)
+
+    def keys(self) -> list[tuple[str, str, int]]:
+        return [(self.road_test_id, str(o), int(t)) for o, t in zip(self.obstacle_ids, self.timestamps_ns)]
+
+    def take(self, index: np.ndarray) -> FeatureTable:
+        return FeatureTable(
+            self.road_test_id,
+            self.obstacle_ids[index],
+            self.timestamps_ns[index],
+            {k: v[index] for k, v in self.columns.items()},
+        )
+
+    def align_to(self, other: FeatureTable) -> np.ndarray:
+        """Row index into self for each key of `other`; raises if a key is missing."""
+        lookup = {(str(o), int(t)): i for i, (o, t) in enumerate(zip(self.obstacle_ids, self.timestamps_ns))}
+        try:
+            return np.array(
+                [lookup[(str(o), int(t))] for o, t in zip(other.obstacle_ids, other.timestamps_ns)],
+                dtype=np.int64,
+            )
+        except KeyError as e:
+            raise FleetcastError("feature key missing from table", road_test_id=self.road_test_id, key=str(e)) from e
+
+    def to_bytes(self) -> bytes:
+        buf = io.BytesIO()
+        arrays = {f"col__{k}": v for k, v in self.columns.items()}
+        np.savez_compressed(
+            buf,
+            __road_test_id=np.array(self.road_test_id),
+            __obstacle_ids=self.obstacle_ids.astype(str),
+            __timestamps_ns=self.timestamps_ns.astype(np.int64),
+            **arrays,
+        )
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> FeatureTable:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            cols = {k[len("col__"):]: z[k] for k in z.files if k.startswith("col__")}
+            return cls(str(z["__road_test_id"]), z["__obstacle_ids"], z["__timestamps_ns"], cols)
+
+
+def concat(tables: list[FeatureTable]) -> dict[str, np.ndarray]:
+    """Stack the columns of several tables (e.g. all training logs) into one set of arrays."""
+    if not tables:
+        return {}
+    names = tables[0].columns.keys()
+    return {n: np.concatenate([t.columns[n] for t in tables]) for n in names}

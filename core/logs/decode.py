@@ -1,0 +1,298 @@
+"""Turn one MCAP channel's messages into domain objects, by the schema the file carries.
+
+Two encodings are accepted (docs/log-format.md):
+- protobuf: the class is built from the FileDescriptorSet embedded in the file (mcap_protobuf's
+  DecoderFactory), then checked field by field against the canonical descriptor, so a file compiled
+  from an older or foreign .proto is rejected up front instead of failing on its first message;
+- json: the file must embed a JSON Schema, but messages are validated against the project's canonical
+  JSON Schema for the topic, since a third party's copy may be stale or permissive.
+
+Decoders raise ContractError; the reader adds file, topic and message index.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from typing import Any
+
+from fastjsonschema import JsonSchemaValueException
+from google.protobuf.descriptor import Descriptor, FieldDescriptor
+from google.protobuf.message import DecodeError
+from google.protobuf.message import Message as PbMessage
+from mcap.decoder import DecoderFactory
+from mcap.exceptions import McapError
+from mcap.records import Schema
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+
+from core.logs.contract import (
+    EgoPose,
+    LogMetadata,
+    Obstacle,
+    ObstacleType,
+    PerceptionFrame,
+    PlannedPoint,
+    PlannedTrajectory,
+)
+from core.logs.schemas import PROTO_NAMES, MessageKind, json_validator, message_class
+from core.logs.validate import ContractError
+
+Decoded = PerceptionFrame | EgoPose | PlannedTrajectory | LogMetadata
+Decoder = Callable[[bytes], Decoded]
+
+_PB_TYPE_PREFIX = "OBSTACLE_TYPE_"
+_TYPE_NAMES = ", ".join(t.value for t in ObstacleType)
+_SCALAR_NAMES = {
+    value: name.removeprefix("TYPE_").lower()
+    for name, value in vars(FieldDescriptor).items()
+    if name.startswith("TYPE_") and isinstance(value, int)
+}
+
+
+def make_decoder(
+    kind: MessageKind, message_encoding: str, schema: Schema | None, max_obstacles: int
+) -> Decoder:
+    """The decoder for one channel; raises ContractError when its encoding or schema is unusable."""
+    for factory in (_JsonFactory(kind, max_obstacles), _ProtobufFactory(kind, max_obstacles)):
+        decoder = factory.decoder_for(message_encoding, schema)
+        if decoder is not None:
+            return decoder
+    raise ContractError(
+        f"unsupported message encoding {message_encoding!r}"
+        f" (schema encoding {schema.encoding if schema else 'none'!r});"
+        ' expected "json" with a "jsonschema" schema or "protobuf" with a "protobuf" schema'
+    )
+
+
+class _JsonFactory(DecoderFactory):
+    def __init__(self, kind: MessageKind, max_obstacles: int) -> None:
+        self._kind = kind
+        self._max_obstacles = max_obstacles
+
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Decoder | None:
+        if message_encoding != "json":
+            return None
+        if schema is None or schema.encoding != "jsonschema":
+            found = "no schema" if schema is None else f"schema encoding {schema.encoding!r}"
+            raise ContractError(f'a json channel needs a "jsonschema" schema; it has {found}')
+        try:
+            embedded = json.loads(schema.data)
+        except ValueError as exc:
+            raise ContractError(
+                f"the channel's JSON Schema {schema.name!r} is not valid JSON: {exc}"
+            ) from exc
+        if not isinstance(embedded, dict):
+            raise ContractError(f"the channel's JSON Schema {schema.name!r} is not a JSON object")
+        validate = json_validator(self._kind)
+        convert = _FROM_JSON[self._kind]
+        kind, max_obstacles = self._kind, self._max_obstacles
+
+        def decode(data: bytes) -> Decoded:
+            try:
+                doc = json.loads(data)
+            except (ValueError, RecursionError) as exc:
+                raise ContractError(f"message is not valid JSON: {exc}") from exc
+            if kind is MessageKind.FRAME and isinstance(doc, dict) and isinstance(doc.get("obstacles"), list):
+                _check_obstacle_count(len(doc["obstacles"]), max_obstacles)
+            try:
+                validate(doc)
+            except JsonSchemaValueException as exc:
+                raise ContractError(
+                    f"message does not match the {PROTO_NAMES[kind]} JSON Schema: {exc.message}",
+                    _json_field(exc.path),
+                ) from exc
+            return convert(doc)
+
+        return decode
+
+
+class _ProtobufFactory(DecoderFactory):
+    def __init__(self, kind: MessageKind, max_obstacles: int) -> None:
+        self._kind = kind
+        self._max_obstacles = max_obstacles
+
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Decoder | None:
+        if message_encoding != "protobuf":
+            return None
+        if schema is None or schema.encoding != "protobuf":
+            found = "no schema" if schema is None else f"schema encoding {schema.encoding!r}"
+            raise ContractError(f'a protobuf channel needs a "protobuf" schema; it has {found}')
+        expected = PROTO_NAMES[self._kind]
+        if schema.name != expected:
+            raise ContractError(f"the channel's schema is {schema.name!r}; this topic carries {expected!r}")
+        try:
+            parse = ProtobufDecoderFactory().decoder_for(message_encoding, schema)
+            # Parsing nothing yields an empty message: the cheapest way to reach the class's descriptor.
+            descriptor = parse(b"").DESCRIPTOR  # type: ignore[misc]
+        except (DecodeError, McapError, TypeError, KeyError, ValueError) as exc:
+            raise ContractError(
+                f"the channel's protobuf schema {schema.name!r} cannot be loaded"
+                f" from its FileDescriptorSet: {exc}"
+            ) from exc
+        _check_compatible(descriptor, message_class(self._kind).DESCRIPTOR, "")
+        kind, max_obstacles = self._kind, self._max_obstacles
+        if kind is MessageKind.FRAME:
+            type_map = _type_map(descriptor)
+
+            def convert(msg: Any) -> Decoded:
+                _check_obstacle_count(len(msg.obstacles), max_obstacles)
+                return _frame_from_pb(msg, type_map)
+        else:
+            convert = _FROM_PROTOBUF[kind]
+
+        def decode(data: bytes) -> Decoded:
+            try:
+                msg = parse(data)  # type: ignore[misc]
+            except DecodeError as exc:
+                raise ContractError(f"message is not a valid {expected}: {exc}") from exc
+            return convert(msg)
+
+        return decode
+
+
+def _check_obstacle_count(count: int, max_obstacles: int) -> None:
+    # Before conversion and validation, so an oversized frame costs nothing more than its parse.
+    if count > max_obstacles:
+        raise ContractError(
+            f"frame has {count} obstacles, more than max_obstacles_per_frame={max_obstacles}", "obstacles"
+        )
+
+
+def _json_field(path: list[str]) -> str | None:
+    # fastjsonschema's path is ["data", "obstacles", "3", "x"]; rendered as obstacles[3].x.
+    out = ""
+    for part in path[1:]:
+        out += f"[{part}]" if part.isdigit() else (f".{part}" if out else part)
+    return out or None
+
+
+def _type_desc(field: FieldDescriptor) -> str:
+    if field.message_type is not None:
+        base = field.message_type.full_name
+    elif field.enum_type is not None:
+        base = field.enum_type.full_name
+    else:
+        base = _SCALAR_NAMES.get(field.type, str(field.type))
+    return f"repeated {base}" if field.is_repeated else base
+
+
+def _check_compatible(embedded: Descriptor, canonical: Descriptor, path: str) -> None:
+    """Every canonical field must exist in the embedded schema with the same type; extra embedded
+    fields are allowed, so a newer writer can add fields without breaking this reader."""
+    for field in canonical.fields:
+        other = embedded.fields_by_name.get(field.name)
+        where = f"{path}{field.name}"
+        if other is None:
+            raise ContractError(
+                f"the embedded schema {embedded.full_name!r} has no field {where!r}"
+                f" ({_type_desc(field)}); see core/logs/schemas/fleetcast_log.proto"
+            )
+        if field.type != other.type or field.is_repeated != other.is_repeated:
+            raise ContractError(
+                f"field {where!r} of the embedded schema is {_type_desc(other)};"
+                f" the contract says {_type_desc(field)}"
+            )
+        if field.message_type is not None:
+            _check_compatible(other.message_type, field.message_type, f"{where}.")
+
+
+def _type_map(frame_descriptor: Descriptor) -> dict[int, ObstacleType]:
+    # Enum numbers are mapped through the names of the embedded enum, so a file is read by its own
+    # schema; OBSTACLE_TYPE_UNSPECIFIED (0) maps to nothing and is rejected.
+    enum = frame_descriptor.fields_by_name["obstacles"].message_type.fields_by_name["type"].enum_type
+    values = {t.value for t in ObstacleType}
+    out: dict[int, ObstacleType] = {}
+    for value in enum.values:
+        name = value.name.removeprefix(_PB_TYPE_PREFIX).lower()
+        if name in values:
+            out[value.number] = ObstacleType(name)
+    return out
+
+
+def _frame_from_pb(msg: PbMessage, type_map: dict[int, ObstacleType]) -> PerceptionFrame:
+    obstacles = []
+    for i, o in enumerate(msg.obstacles):  # type: ignore[attr-defined]
+        obstacle_type = type_map.get(o.type)
+        if obstacle_type is None:
+            raise ContractError(f"obstacle type {o.type} is not one of {_TYPE_NAMES}", f"obstacles[{i}].type")
+        polygon = tuple((p.x, p.y) for p in o.polygon) or None
+        obstacles.append(
+            Obstacle(o.track_id, obstacle_type, o.x, o.y, o.heading, o.vx, o.vy, o.length, o.width, polygon)
+        )
+    return PerceptionFrame(msg.timestamp_ns, obstacles)  # type: ignore[attr-defined]
+
+
+def _pose_from_pb(m: Any) -> EgoPose:
+    return EgoPose(m.timestamp_ns, m.x, m.y, m.heading, m.vx, m.vy)
+
+
+def _plan_from_pb(m: Any) -> PlannedTrajectory:
+    points = [PlannedPoint(p.relative_time_s, p.x, p.y, p.heading, p.speed) for p in m.points]
+    return PlannedTrajectory(m.timestamp_ns, points)
+
+
+def _metadata_from_pb(m: Any) -> LogMetadata:
+    return LogMetadata(m.road_test_id, m.vehicle_id, m.area, m.map_version)
+
+
+def _num(value: int | float) -> float:
+    # JSON integers are unbounded; one too large for a double becomes inf and is rejected as such.
+    try:
+        return float(value)
+    except OverflowError:
+        return math.copysign(math.inf, value)
+
+
+def _timestamp(value: int | float, field: str = "timestamp_ns") -> int:
+    # The JSON Schema's "integer" admits 1.0; a float cannot carry nanoseconds of a Unix time exactly.
+    if not isinstance(value, int):
+        raise ContractError(f"timestamp {value!r} must be a JSON integer, not a float", field)
+    return value
+
+
+def _frame_from_json(d: dict[str, Any]) -> PerceptionFrame:
+    obstacles = []
+    for o in d["obstacles"]:
+        polygon = tuple((_num(p["x"]), _num(p["y"])) for p in o.get("polygon") or ()) or None
+        obstacles.append(
+            Obstacle(
+                o["track_id"], ObstacleType(o["type"]), _num(o["x"]), _num(o["y"]), _num(o["heading"]),
+                _num(o["vx"]), _num(o["vy"]), _num(o["length"]), _num(o["width"]), polygon,
+            )
+        )
+    return PerceptionFrame(_timestamp(d["timestamp_ns"]), obstacles)
+
+
+def _pose_from_json(d: dict[str, Any]) -> EgoPose:
+    return EgoPose(
+        _timestamp(d["timestamp_ns"]), _num(d["x"]), _num(d["y"]), _num(d["heading"]),
+        _num(d["vx"]), _num(d["vy"]),
+    )
+
+
+def _plan_from_json(d: dict[str, Any]) -> PlannedTrajectory:
+    points = [
+        PlannedPoint(
+            _num(p["relative_time_s"]), _num(p["x"]), _num(p["y"]), _num(p["heading"]), _num(p["speed"])
+        )
+        for p in d["points"]
+    ]
+    return PlannedTrajectory(_timestamp(d["timestamp_ns"]), points)
+
+
+def _metadata_from_json(d: dict[str, Any]) -> LogMetadata:
+    return LogMetadata(**{k: d.get(k, "") for k in ("road_test_id", "vehicle_id", "area", "map_version")})
+
+
+_FROM_JSON: dict[MessageKind, Callable[[Any], Decoded]] = {
+    MessageKind.FRAME: _frame_from_json,
+    MessageKind.POSE: _pose_from_json,
+    MessageKind.PLAN: _plan_from_json,
+    MessageKind.METADATA: _metadata_from_json,
+}
+_FROM_PROTOBUF: dict[MessageKind, Callable[[Any], Decoded]] = {
+    MessageKind.POSE: _pose_from_pb,
+    MessageKind.PLAN: _plan_from_pb,
+    MessageKind.METADATA: _metadata_from_pb,
+}

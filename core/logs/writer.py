@@ -1,0 +1,197 @@
+"""Write a DriveLog as an MCAP drive log that read_log (and any third-party MCAP tool) reads.
+
+Each channel embeds the schema the reader expects: the JSON Schema from core/logs/schemas for json,
+the checked-in FileDescriptorSet for protobuf. The log is validated first, written to a temporary
+file beside the target and moved into place, so a failed write never leaves a partial log behind.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from typing import Any, Literal
+
+from mcap.writer import CompressionType, Writer
+
+from core import __version__
+from core.errors import ConfigError
+from core.logs.contract import (
+    DriveLog,
+    EgoPose,
+    LogMetadata,
+    Obstacle,
+    PerceptionFrame,
+    PlannedTrajectory,
+    Topics,
+)
+from core.logs.schemas import (
+    PROTO_NAMES,
+    MessageKind,
+    descriptor_set_bytes,
+    json_schema_text,
+    message_class,
+)
+from core.logs.validate import DEFAULT_TOPICS, check_topics, validate_log
+
+Encoding = Literal["json", "protobuf"]
+_PB_TYPES = {"vehicle": 1, "pedestrian": 2, "bicycle": 3, "unknown": 4}  # fleetcast_log.proto
+
+
+def write_log(
+    path: str | os.PathLike[str],
+    log: DriveLog,
+    encoding: Encoding = "json",
+    topics: Topics = DEFAULT_TOPICS,
+) -> None:
+    """Write `log` to `path` atomically. Raises LogRejected (and writes nothing) when the log breaks
+    the contract, so every file this writes passes read_log with the default limits' rules."""
+    if encoding not in _SERIALIZERS:
+        raise ConfigError(f"encoding must be 'json' or 'protobuf', not {encoding!r}", field="encoding")
+    file = os.fspath(path)
+    check_topics(topics)
+    validate_log(log, topics, file)
+    directory, name = os.path.split(os.path.abspath(file))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            _write(stream, log, encoding, topics)
+            stream.flush()
+            os.fsync(stream.fileno())
+        # mkstemp creates 0600; a log is read by other processes (workers, tools) like any file.
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, file)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _write(stream: Any, log: DriveLog, encoding: Encoding, topics: Topics) -> None:
+    # zstd ships with the mcap package (it depends on zstandard), so compression costs no extra dependency.
+    # Data CRCs on: the reader checks every CRC it is given.
+    writer = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)
+    writer.start(profile="", library=f"fleetcast {__version__}")
+    serialize = _SERIALIZERS[encoding]
+    streams: list[Iterator[tuple[int, int, bytes]]] = []
+    for kind, topic, messages in (
+        (MessageKind.FRAME, topics.obstacles, log.frames),
+        (MessageKind.POSE, topics.pose, log.ego_poses),
+        (MessageKind.PLAN, topics.plan, log.plans),
+    ):
+        if kind is MessageKind.FRAME or messages:
+            channel = _register(writer, kind, topic, encoding)
+            streams.append(_serialized(serialize, kind, channel, messages))
+    if log.metadata != LogMetadata():
+        channel = _register(writer, MessageKind.METADATA, topics.metadata, encoding)
+        first_ns = log.frames[0].timestamp_ns if log.frames else 0
+        writer.add_message(channel, first_ns, serialize(MessageKind.METADATA, log.metadata), first_ns)
+    # Interleaved by time, so tools that stream the file (players, the reader's linear pass) see the
+    # topics in step. Each topic is already strictly increasing (validate_log).
+    for stamp, channel, data in heapq.merge(*streams, key=lambda item: item[0]):
+        writer.add_message(channel, log_time=stamp, data=data, publish_time=stamp)
+    writer.finish()
+
+
+def _serialized(
+    serialize: Callable[[MessageKind, Any], bytes], kind: MessageKind, channel: int, messages: list[Any]
+) -> Iterator[tuple[int, int, bytes]]:
+    # A function, not a generator expression in the loop: those bind `kind` and `channel` late.
+    for m in messages:
+        yield m.timestamp_ns, channel, serialize(kind, m)
+
+
+def _register(writer: Writer, kind: MessageKind, topic: str, encoding: Encoding) -> int:
+    if encoding == "json":
+        schema = writer.register_schema(PROTO_NAMES[kind], "jsonschema", json_schema_text(kind).encode())
+    else:
+        schema = writer.register_schema(PROTO_NAMES[kind], "protobuf", descriptor_set_bytes())
+    return writer.register_channel(topic, encoding, schema)
+
+
+def _obstacle_json(o: Obstacle) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "track_id": o.track_id, "type": str(o.type), "x": o.x, "y": o.y, "heading": o.heading,
+        "vx": o.vx, "vy": o.vy, "length": o.length, "width": o.width,
+    }
+    if o.polygon:
+        out["polygon"] = [{"x": px, "y": py} for px, py in o.polygon]
+    return out
+
+
+def _to_json(kind: MessageKind, m: Any) -> bytes:
+    if kind is MessageKind.FRAME:
+        doc: dict[str, Any] = {
+            "timestamp_ns": m.timestamp_ns, "obstacles": [_obstacle_json(o) for o in m.obstacles]
+        }
+    elif kind is MessageKind.POSE:
+        doc = {
+            "timestamp_ns": m.timestamp_ns, "x": m.x, "y": m.y, "heading": m.heading, "vx": m.vx, "vy": m.vy
+        }
+    elif kind is MessageKind.PLAN:
+        doc = {
+            "timestamp_ns": m.timestamp_ns,
+            "points": [
+                {
+                    "relative_time_s": p.relative_time_s, "x": p.x, "y": p.y,
+                    "heading": p.heading, "speed": p.speed,
+                }
+                for p in m.points
+            ],
+        }
+    else:
+        doc = {"road_test_id": m.road_test_id, "vehicle_id": m.vehicle_id, "area": m.area,
+               "map_version": m.map_version}
+    # allow_nan=False: NaN is not JSON; validate_log has already refused it, this keeps it that way.
+    return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _frame_pb(m: PerceptionFrame) -> Any:
+    msg = message_class(MessageKind.FRAME)(timestamp_ns=m.timestamp_ns)
+    for o in m.obstacles:
+        ob = msg.obstacles.add(
+            track_id=o.track_id, type=_PB_TYPES[str(o.type)], x=o.x, y=o.y, heading=o.heading,
+            vx=o.vx, vy=o.vy, length=o.length, width=o.width,
+        )
+        for px, py in o.polygon or ():
+            ob.polygon.add(x=px, y=py)
+    return msg
+
+
+def _pose_pb(m: EgoPose) -> Any:
+    return message_class(MessageKind.POSE)(
+        timestamp_ns=m.timestamp_ns, x=m.x, y=m.y, heading=m.heading, vx=m.vx, vy=m.vy
+    )
+
+
+def _plan_pb(m: PlannedTrajectory) -> Any:
+    msg = message_class(MessageKind.PLAN)(timestamp_ns=m.timestamp_ns)
+    for p in m.points:
+        msg.points.add(relative_time_s=p.relative_time_s, x=p.x, y=p.y, heading=p.heading, speed=p.speed)
+    return msg
+
+
+def _metadata_pb(m: LogMetadata) -> Any:
+    return message_class(MessageKind.METADATA)(
+        road_test_id=m.road_test_id, vehicle_id=m.vehicle_id, area=m.area, map_version=m.map_version
+    )
+
+
+_PB_BUILDERS: dict[MessageKind, Callable[[Any], Any]] = {
+    MessageKind.FRAME: _frame_pb,
+    MessageKind.POSE: _pose_pb,
+    MessageKind.PLAN: _plan_pb,
+    MessageKind.METADATA: _metadata_pb,
+}
+
+
+def _to_protobuf(kind: MessageKind, m: Any) -> bytes:
+    return _PB_BUILDERS[kind](m).SerializeToString()
+
+
+_SERIALIZERS: dict[Encoding, Callable[[MessageKind, Any], bytes]] = {
+    "json": _to_json,
+    "protobuf": _to_protobuf,
+}

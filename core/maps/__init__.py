@@ -1,0 +1,1 @@
+"""Area maps: the lane graph, its import formats and indexed spatial queries."""

@@ -1,0 +1,93 @@
+"""The one model interface every prediction model implements (baselines now, learned models later).
+
+A model declares the feature sub-keys it consumes, what it outputs and its config dataclass; it can fit,
+predict and export itself to a self-describing file (config + parameters + format version).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from core.errors import ConfigError
+
+EXPORT_FORMAT_VERSION = 1
+
+
+class OutputKind(StrEnum):
+    TRAJECTORY = "trajectory"  # (N, T, 2) points, optionally (N, T, 2, 2) covariances
+    CLASS_PROBABILITIES = "class_probabilities"
+
+
+@dataclass(slots=True)
+class TrajectoryPrediction:
+    points: np.ndarray  # (N, T, 2) map frame, at step_s intervals after the current time
+    step_s: float
+    covariances: np.ndarray | None = None  # (N, T, 2, 2)
+
+
+@dataclass(slots=True)
+class TrainingData:
+    """Model inputs by sub-key plus the aligned future labels, rows in the same order."""
+
+    features: dict[str, dict[str, np.ndarray]]
+    future_xy: np.ndarray  # (N, T, 2)
+    future_valid: np.ndarray  # (N, T)
+    step_s: float
+
+
+class PredictionModel(ABC):
+    name: ClassVar[str]
+    consumes: ClassVar[tuple[str, ...]]
+    output: ClassVar[OutputKind]
+    Config: ClassVar[type]
+
+    def __init__(self, config: Any = None, params: dict[str, Any] | None = None) -> None:
+        self.config = config if config is not None else self.Config()
+        self.params: dict[str, Any] = dict(params or {})
+
+    @classmethod
+    def from_overrides(cls, overrides: dict[str, Any] | None) -> PredictionModel:
+        fields = {f.name for f in dataclasses.fields(cls.Config)}
+        unknown = set(overrides or {}) - fields
+        if unknown:
+            raise ConfigError(
+                f"unknown config key(s) {sorted(unknown)} for model {cls.name}; known: {sorted(fields)}",
+                model=cls.name,
+            )
+        return cls(cls.Config(**(overrides or {})))
+
+    @abstractmethod
+    def fit(self, data: TrainingData) -> dict[str, Any]:
+        """Learn parameters from training data; returns fit statistics for the report."""
+
+    @abstractmethod
+    def predict(self, features: dict[str, dict[str, np.ndarray]], steps: int) -> TrajectoryPrediction:
+        """Predict `steps` future points for every row of the consumed feature sub-keys."""
+
+    def export(self, path: Path) -> Path:
+        doc = {
+            "format_version": EXPORT_FORMAT_VERSION,
+            "model": self.name,
+            "output": str(self.output),
+            "consumes": list(self.consumes),
+            "config": dataclasses.asdict(self.config),
+            "params": self.params,
+        }
+        path.write_text(json.dumps(doc, indent=2, sort_keys=True))
+        return path
+
+    @classmethod
+    def load_document(cls, doc: dict[str, Any]) -> PredictionModel:
+        if doc.get("model") != cls.name:
+            raise ConfigError("model file is for another model", expected=cls.name, found=doc.get("model"))
+        if doc.get("format_version") != EXPORT_FORMAT_VERSION:
+            raise ConfigError("unsupported model file version", found=doc.get("format_version"))
+        return cls(cls.Config(**doc["config"]), doc.get("params", {}))

@@ -1,0 +1,85 @@
+"""Job configuration: defaults, validated overrides and the config hashes artifacts are addressed by."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from core.errors import ConfigError
+from core.evaluation.metrics import EvaluationConfig
+from core.features.annotate import AnnotateConfig
+from core.features.history import HistoryConfig
+from core.models.registry import DEFAULT_MODELS, model_class
+
+STAGES = ("validate", "annotate", "extract", "train", "tune", "evaluate", "package")
+
+
+@dataclass(frozen=True, slots=True)
+class TuneConfig:
+    # Candidate KF process-noise densities (m²/s³); the best on held-in logs wins.
+    kalman_process_noise_grid: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+    max_windows: int = 20000
+    horizon_s: float = 3.0
+    seed: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class JobConfig:
+    annotate: AnnotateConfig = field(default_factory=AnnotateConfig)
+    history: HistoryConfig = field(default_factory=HistoryConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    tune: TuneConfig = field(default_factory=TuneConfig)
+    models: tuple[str, ...] = DEFAULT_MODELS
+    model_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def _build(cls: type, section: str, overrides: dict[str, Any]) -> Any:
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(overrides) - set(known)
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {sorted(unknown)} in section {section!r}; known: {sorted(known)}",
+                          section=section)
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    try:
+        return cls(**values)
+    except TypeError as e:
+        raise ConfigError(f"invalid config in section {section!r}: {e}", section=section) from e
+
+
+def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> JobConfig:
+    """Defaults plus overrides: {"annotate": {...}, "history": {...}, "evaluation": {...}, "tune": {...},
+    "models": {"kalman": {...}}}. Unknown sections or keys are errors, not silently ignored."""
+    overrides = dict(overrides or {})
+    sections = {"annotate": AnnotateConfig, "history": HistoryConfig, "evaluation": EvaluationConfig,
+                "tune": TuneConfig}
+    unknown = set(overrides) - set(sections) - {"models"}
+    if unknown:
+        raise ConfigError(f"unknown config section(s) {sorted(unknown)}; known: {sorted([*sections, 'models'])}")
+    names = tuple(models or DEFAULT_MODELS)
+    if not names:
+        raise ConfigError("a job needs at least one model")
+    model_overrides = overrides.get("models", {}) or {}
+    for name in set(names) | set(model_overrides):
+        cls = model_class(name)
+        cls.from_overrides(model_overrides.get(name))  # validates keys now, not mid-job
+    built = {k: _build(cls, k, overrides.get(k, {}) or {}) for k, cls in sections.items()}
+    if built["annotate"].step_s != built["history"].step_s:
+        raise ConfigError("annotate.step_s and history.step_s must be equal")
+    return JobConfig(models=names, model_overrides=model_overrides, **built)
+
+
+def config_from_dict(doc: dict[str, Any]) -> JobConfig:
+    sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune")}
+    return job_config(list(doc["models"]), {**sections, "models": doc.get("model_overrides", {})})
+
+
+def config_hash(*parts: Any) -> str:
+    """Short stable hash of JSON-serialisable parts: artifact keys derive from inputs + config."""
+    blob = json.dumps(parts, sort_keys=True, separators=(",", ":"), default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:24]

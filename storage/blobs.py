@@ -1,0 +1,262 @@
+"""The blob store: a local directory or an S3-compatible bucket behind one interface.
+
+Writes are atomic: a writer fills a temporary file and publishes it only when the block exits cleanly,
+so a reader never sees half an artifact and a crashed task leaves nothing behind under the real key.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import BinaryIO, Protocol
+
+from core.errors import FleetcastError
+
+
+class StorageError(FleetcastError):
+    """The blob store failed (disk full, S3 error); `where` names the key and backend."""
+
+    kind = "storage_error"
+
+
+def _check_key(key: str) -> str:
+    # Keys are built by the service from ids and hashes; refuse anything that could escape the root.
+    parts = key.split("/")
+    if not key or key.startswith("/") or any(p in ("", ".", "..") for p in parts) or "\\" in key:
+        raise StorageError("invalid blob key", key=key)
+    return key
+
+
+class BlobStore(Protocol):
+    def exists(self, key: str) -> bool: ...
+    def size(self, key: str) -> int: ...
+    def put_file(self, key: str, path: Path) -> None: ...
+    def put_bytes(self, key: str, data: bytes) -> None: ...
+    def get_bytes(self, key: str) -> bytes: ...
+    def delete(self, key: str) -> None: ...
+    def list(self, prefix: str) -> list[str]: ...
+    def ping(self) -> None: ...
+    def open_read(self, key: str) -> BinaryIO: ...
+    def local_copy(self, key: str) -> Iterator[Path]: ...
+    def writer(self, key: str) -> Iterator[BinaryIO]: ...
+
+
+class LocalBlobStore:
+    def __init__(self, root: Path) -> None:
+        self.root = Path(root).resolve()
+        self.tmp = self.root / ".tmp"
+        self.tmp.mkdir(parents=True, exist_ok=True)
+
+    def _path(self, key: str) -> Path:
+        return self.root / _check_key(key)
+
+    def exists(self, key: str) -> bool:
+        return self._path(key).is_file()
+
+    def size(self, key: str) -> int:
+        try:
+            return self._path(key).stat().st_size
+        except FileNotFoundError as e:
+            raise StorageError("blob not found", key=key) from e
+
+    @contextmanager
+    def writer(self, key: str) -> Iterator[BinaryIO]:
+        target = self._path(key)
+        fd, tmp_name = tempfile.mkstemp(dir=self.tmp, prefix="w-")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                yield fh
+                fh.flush()
+                os.fsync(fh.fileno())
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp_name, target)
+        except OSError as e:
+            Path(tmp_name).unlink(missing_ok=True)
+            raise StorageError(f"local storage write failed: {e.strerror or e}", key=key) from e
+        except BaseException:
+            Path(tmp_name).unlink(missing_ok=True)
+            raise
+
+    def put_file(self, key: str, path: Path) -> None:
+        with self.writer(key) as out, open(path, "rb") as src:
+            shutil.copyfileobj(src, out, 1024 * 1024)
+
+    def put_bytes(self, key: str, data: bytes) -> None:
+        with self.writer(key) as out:
+            out.write(data)
+
+    def get_bytes(self, key: str) -> bytes:
+        try:
+            return self._path(key).read_bytes()
+        except FileNotFoundError as e:
+            raise StorageError("blob not found", key=key) from e
+
+    def open_read(self, key: str) -> BinaryIO:
+        try:
+            return open(self._path(key), "rb")
+        except FileNotFoundError as e:
+            raise StorageError("blob not found", key=key) from e
+
+    @contextmanager
+    def local_copy(self, key: str) -> Iterator[Path]:
+        path = self._path(key)
+        if not path.is_file():
+            raise StorageError("blob not found", key=key)
+        yield path
+
+    def delete(self, key: str) -> None:
+        self._path(key).unlink(missing_ok=True)
+
+    def list(self, prefix: str) -> list[str]:
+        base = self.root / prefix if prefix else self.root
+        if not base.exists():
+            return []
+        found = [p for p in base.rglob("*") if p.is_file() and self.tmp not in p.parents]
+        return sorted(str(p.relative_to(self.root)) for p in found)
+
+    def ping(self) -> None:
+        if not os.access(self.root, os.W_OK):
+            raise StorageError("storage directory is not writable", path=str(self.root))
+
+    def clean_temporaries(self) -> int:
+        """Remove leftovers of writers that died mid-write; returns how many were removed."""
+        removed = 0
+        for p in self.tmp.iterdir():
+            p.unlink(missing_ok=True)
+            removed += 1
+        return removed
+
+
+class S3BlobStore:
+    def __init__(self, client, bucket: str, spool_dir: Path) -> None:  # noqa: ANN001 - boto3 client
+        self.client = client
+        self.bucket = bucket
+        self.spool_dir = Path(spool_dir)
+        self.spool_dir.mkdir(parents=True, exist_ok=True)
+
+    def _fail(self, what: str, key: str, e: Exception) -> StorageError:
+        return StorageError(f"S3 {what} failed: {e}", key=key, bucket=self.bucket)
+
+    def exists(self, key: str) -> bool:
+        from botocore.exceptions import ClientError
+
+        try:
+            self.client.head_object(Bucket=self.bucket, Key=_check_key(key))
+            return True
+        except ClientError as e:
+            if e.response.get("Error", {}).get("Code") in ("404", "NoSuchKey", "NotFound"):
+                return False
+            raise self._fail("head", key, e) from e
+
+    def size(self, key: str) -> int:
+        from botocore.exceptions import ClientError
+
+        try:
+            return int(self.client.head_object(Bucket=self.bucket, Key=_check_key(key))["ContentLength"])
+        except ClientError as e:
+            raise self._fail("head", key, e) from e
+
+    @contextmanager
+    def writer(self, key: str) -> Iterator[BinaryIO]:
+        # S3 publishes an object only when its upload completes, so spooling then uploading is atomic.
+        _check_key(key)
+        fd, tmp_name = tempfile.mkstemp(dir=self.spool_dir, prefix="s3w-")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                yield fh
+            self._upload(key, Path(tmp_name))
+        finally:
+            Path(tmp_name).unlink(missing_ok=True)
+
+    def _upload(self, key: str, path: Path) -> None:
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        try:
+            self.client.upload_file(str(path), self.bucket, key)
+        except (ClientError, BotoCoreError) as e:
+            raise self._fail("upload", key, e) from e
+
+    def put_file(self, key: str, path: Path) -> None:
+        self._upload(_check_key(key), Path(path))
+
+    def put_bytes(self, key: str, data: bytes) -> None:
+        with self.writer(key) as out:
+            out.write(data)
+
+    def get_bytes(self, key: str) -> bytes:
+        with self.open_read(key) as fh:
+            return fh.read()
+
+    def open_read(self, key: str) -> BinaryIO:
+        from botocore.exceptions import ClientError
+
+        try:
+            return self.client.get_object(Bucket=self.bucket, Key=_check_key(key))["Body"]
+        except ClientError as e:
+            raise self._fail("get", key, e) from e
+
+    @contextmanager
+    def local_copy(self, key: str) -> Iterator[Path]:
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        fd, tmp_name = tempfile.mkstemp(dir=self.spool_dir, prefix="s3r-")
+        os.close(fd)
+        try:
+            try:
+                self.client.download_file(self.bucket, _check_key(key), tmp_name)
+            except (ClientError, BotoCoreError) as e:
+                raise self._fail("download", key, e) from e
+            yield Path(tmp_name)
+        finally:
+            Path(tmp_name).unlink(missing_ok=True)
+
+    def delete(self, key: str) -> None:
+        self.client.delete_object(Bucket=self.bucket, Key=_check_key(key))
+
+    def list(self, prefix: str) -> list[str]:
+        keys: list[str] = []
+        for page in self.client.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=prefix):
+            keys.extend(obj["Key"] for obj in page.get("Contents", []))
+        return sorted(keys)
+
+    def ping(self) -> None:
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        try:
+            self.client.head_bucket(Bucket=self.bucket)
+        except (ClientError, BotoCoreError) as e:
+            raise StorageError(f"S3 bucket unreachable: {e}", bucket=self.bucket) from e
+
+
+def blob_store_from_settings(settings) -> LocalBlobStore | S3BlobStore:  # noqa: ANN001
+    if settings.storage_backend == "local":
+        return LocalBlobStore(settings.storage_dir)
+    import boto3
+    from botocore.config import Config
+
+    client = boto3.client(
+        "s3",
+        endpoint_url=settings.s3_endpoint_url,
+        region_name=settings.s3_region,
+        aws_access_key_id=settings.s3_access_key_id,
+        aws_secret_access_key=settings.s3_secret_access_key,
+        config=Config(retries={"max_attempts": 5, "mode": "standard"}, connect_timeout=5, read_timeout=60),
+    )
+    return S3BlobStore(client, settings.s3_bucket, settings.home_dir / "spool")
+
+
+_store_cache: dict[tuple, LocalBlobStore | S3BlobStore] = {}
+
+
+def get_blob_store() -> LocalBlobStore | S3BlobStore:
+    from storage.settings import get_settings
+
+    s = get_settings()
+    cache_key = (s.storage_backend, str(s.storage_dir), s.s3_endpoint_url, s.s3_bucket)
+    if cache_key not in _store_cache:
+        _store_cache[cache_key] = blob_store_from_settings(s)
+    return _store_cache[cache_key]

@@ -1,0 +1,176 @@
+"""All queries live here. Services and tasks call these; they never build SQL themselves."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import func, select, update
+from sqlalchemy.orm import Session
+
+from storage.models import Area, Bundle, DriveLogRecord, Job, JobStage, MapVersion, utcnow
+
+
+# Areas
+def area_by_name(session: Session, name: str) -> Area | None:
+    return session.scalar(select(Area).where(Area.name == name))
+
+
+def area_by_id(session: Session, area_id: str) -> Area | None:
+    return session.get(Area, area_id)
+
+
+def list_areas(session: Session, names: Sequence[str] | None = None) -> list[Area]:
+    q = select(Area).order_by(Area.name)
+    if names is not None:
+        q = q.where(Area.name.in_(list(names)))
+    return list(session.scalars(q))
+
+
+# Maps
+def latest_map(session: Session, area_id: str) -> MapVersion | None:
+    return session.scalar(
+        select(MapVersion).where(MapVersion.area_id == area_id).order_by(MapVersion.version.desc()).limit(1)
+    )
+
+
+def map_versions(session: Session, area_id: str) -> list[MapVersion]:
+    return list(session.scalars(select(MapVersion).where(MapVersion.area_id == area_id).order_by(MapVersion.version)))
+
+
+def map_version(session: Session, area_id: str, version: int) -> MapVersion | None:
+    return session.scalar(select(MapVersion).where(MapVersion.area_id == area_id, MapVersion.version == version))
+
+
+def next_map_version(session: Session, area_id: str) -> int:
+    current = session.scalar(select(func.max(MapVersion.version)).where(MapVersion.area_id == area_id))
+    return (current or 0) + 1
+
+
+# Logs
+def log_by_sha(session: Session, area_id: str, sha256: str) -> DriveLogRecord | None:
+    return session.scalar(
+        select(DriveLogRecord).where(DriveLogRecord.area_id == area_id, DriveLogRecord.sha256 == sha256)
+    )
+
+
+def log_by_id(session: Session, log_id: str) -> DriveLogRecord | None:
+    return session.get(DriveLogRecord, log_id)
+
+
+def list_logs(session: Session, area_id: str, status: str | None = None) -> list[DriveLogRecord]:
+    q = select(DriveLogRecord).where(DriveLogRecord.area_id == area_id).order_by(DriveLogRecord.created_at)
+    if status:
+        q = q.where(DriveLogRecord.status == status)
+    return list(session.scalars(q))
+
+
+def logs_by_ids(session: Session, ids: Sequence[str]) -> dict[str, DriveLogRecord]:
+    rows = session.scalars(select(DriveLogRecord).where(DriveLogRecord.id.in_(list(ids))))
+    return {r.id: r for r in rows}
+
+
+def claim_log_validation(session: Session, log_id: str) -> bool:
+    """Move a log to `validating` unless it is already decided; redelivered tasks may re-claim."""
+    res = session.execute(
+        update(DriveLogRecord)
+        .where(DriveLogRecord.id == log_id, DriveLogRecord.status.in_(("received", "validating")))
+        .values(status="validating")
+    )
+    return res.rowcount == 1
+
+
+# Jobs
+def job_by_id(session: Session, job_id: str) -> Job | None:
+    return session.get(Job, job_id)
+
+
+def list_jobs(session: Session, area_id: str) -> list[Job]:
+    return list(session.scalars(select(Job).where(Job.area_id == area_id).order_by(Job.created_at.desc())))
+
+
+def stage(session: Session, job_id: str, name: str) -> JobStage | None:
+    return session.scalar(select(JobStage).where(JobStage.job_id == job_id, JobStage.name == name))
+
+
+def claim_stage(session: Session, job_id: str, name: str) -> bool:
+    """Conditional update: only a queued stage, or one whose worker died mid-run, can be claimed."""
+    now = utcnow()
+    res = session.execute(
+        update(JobStage)
+        .where(JobStage.job_id == job_id, JobStage.name == name, JobStage.state.in_(("queued", "running")))
+        .values(state="running", attempts=JobStage.attempts + 1, started_at=now, heartbeat_at=now, reason=None)
+    )
+    return res.rowcount == 1
+
+
+def set_stage_progress(session: Session, job_id: str, name: str, progress: float, counters: dict[str, Any]) -> None:
+    session.execute(
+        update(JobStage)
+        .where(JobStage.job_id == job_id, JobStage.name == name, JobStage.state == "running")
+        .values(progress=max(0.0, min(1.0, progress)), counters=counters, heartbeat_at=utcnow())
+    )
+
+
+def finish_stage(session: Session, job_id: str, name: str, state: str, *, reason: str | None = None,
+                 output_key: str | None = None, counters: dict[str, Any] | None = None) -> None:
+    values: dict[str, Any] = {"state": state, "finished_at": utcnow(), "reason": reason}
+    if state == "succeeded":
+        values["progress"] = 1.0
+    if output_key is not None:
+        values["output_key"] = output_key
+    if counters is not None:
+        values["counters"] = counters
+    session.execute(update(JobStage).where(JobStage.job_id == job_id, JobStage.name == name).values(**values))
+
+
+def set_job_state(session: Session, job_id: str, state: str, *, reason: str | None = None,
+                  only_from: Sequence[str] | None = None, **extra: Any) -> bool:
+    values: dict[str, Any] = {"state": state, "reason": reason, **extra}
+    if state == "running":
+        values.setdefault("started_at", utcnow())
+    if state in ("succeeded", "failed", "cancelled"):
+        values["finished_at"] = utcnow()
+    q = update(Job).where(Job.id == job_id)
+    if only_from is not None:
+        q = q.where(Job.state.in_(list(only_from)))
+    return session.execute(q.values(**values)).rowcount == 1
+
+
+def set_job_bundle(session: Session, job_id: str, bundle_id: str) -> None:
+    session.execute(update(Job).where(Job.id == job_id).values(bundle_id=bundle_id))
+
+
+def job_state(session: Session, job_id: str) -> str | None:
+    return session.scalar(select(Job.state).where(Job.id == job_id))
+
+
+# Bundles
+def bundle_for_job(session: Session, job_id: str) -> Bundle | None:
+    return session.scalar(select(Bundle).where(Bundle.job_id == job_id))
+
+
+def bundle_by_id(session: Session, bundle_id: str) -> Bundle | None:
+    return session.get(Bundle, bundle_id)
+
+
+def list_bundles(session: Session, area_id: str) -> list[Bundle]:
+    return list(session.scalars(select(Bundle).where(Bundle.area_id == area_id).order_by(Bundle.version.desc())))
+
+
+def latest_bundle(session: Session, area_id: str) -> Bundle | None:
+    return session.scalar(
+        select(Bundle).where(Bundle.area_id == area_id).order_by(Bundle.version.desc()).limit(1)
+    )
+
+
+def next_bundle_version(session: Session, area_id: str) -> int:
+    current = session.scalar(select(func.max(Bundle.version)).where(Bundle.area_id == area_id))
+    return (current or 0) + 1
+
+
+def stale_running_stages(session: Session, older_than: datetime) -> list[JobStage]:
+    return list(session.scalars(
+        select(JobStage).where(JobStage.state == "running", JobStage.heartbeat_at < older_than)
+    ))

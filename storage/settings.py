@@ -1,0 +1,67 @@
+"""Service settings shared by the API, the workers and storage: one object, `FLEETCAST_` prefix.
+
+The defaults are the embedded setup (SQLite, Celery over SQLite, a local storage directory) so that a
+fresh machine runs without Postgres, Redis or S3. Production sets the URLs (docs/deployment in README).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="FLEETCAST_", env_file=".env", extra="ignore")
+
+    home_dir: Path = Path(".fleetcast")
+    database_url: str = ""
+    broker_url: str = ""
+    result_backend: str = ""
+
+    storage_backend: Literal["local", "s3"] = "local"
+    storage_dir: Path | None = None
+    s3_endpoint_url: str | None = None
+    s3_bucket: str = "fleetcast"
+    s3_region: str = "us-east-1"
+    s3_access_key_id: str | None = None
+    s3_secret_access_key: str | None = None
+
+    max_upload_bytes: int = 4 * 1024**3
+    upload_chunk_bytes: int = 1024 * 1024
+    # Queue the `train` stage goes to; `gpu` once GPU workers run (docker-compose profile `gpu`).
+    train_queue: Literal["cpu", "gpu"] = "cpu"
+    # Stage limits: soft below hard so a task can record why it stopped.
+    stage_soft_time_limit_s: int = 3 * 3600
+    stage_hard_time_limit_s: int = 3 * 3600 + 300
+    # Longer than the longest stage, or Redis redelivers a running task to a second worker.
+    broker_visibility_timeout_s: int = 4 * 3600
+
+    bootstrap_admin_key_file: Path | None = None
+
+    @model_validator(mode="after")
+    def _embedded_defaults(self) -> Settings:
+        home = self.home_dir.resolve()
+        if not self.database_url:
+            self.database_url = f"sqlite:///{home / 'fleetcast.db'}"
+        if not self.broker_url:
+            self.broker_url = f"sqla+sqlite:///{home / 'broker.db'}"
+        if not self.result_backend:
+            self.result_backend = f"db+sqlite:///{home / 'results.db'}"
+        if self.storage_dir is None:
+            self.storage_dir = home / "storage"
+        if self.bootstrap_admin_key_file is None:
+            self.bootstrap_admin_key_file = home / "admin-key.txt"
+        return self
+
+    @property
+    def is_embedded(self) -> bool:
+        return self.database_url.startswith("sqlite")
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    return Settings()

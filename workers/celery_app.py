@@ -1,0 +1,43 @@
+"""The Celery app. Policy lives here once: late acks with reject-on-worker-lost (every task is
+idempotent), prefetch 1 for long tasks, named queues, soft limit below hard, and a broker visibility
+timeout longer than the longest stage."""
+
+from __future__ import annotations
+
+from celery import Celery
+from kombu import Queue
+
+from storage.settings import Settings, get_settings
+
+QUEUES = ("cpu", "gpu")
+
+
+def make_celery(settings: Settings) -> Celery:
+    app = Celery("fleetcast", broker=settings.broker_url, backend=settings.result_backend,
+                 include=["workers.tasks"])
+    app.conf.update(
+        task_serializer="json",
+        result_serializer="json",
+        accept_content=["json"],
+        task_acks_late=True,
+        task_reject_on_worker_lost=True,
+        worker_prefetch_multiplier=1,
+        task_default_queue="cpu",
+        task_queues=[Queue(q) for q in QUEUES],
+        task_soft_time_limit=settings.stage_soft_time_limit_s,
+        task_time_limit=settings.stage_hard_time_limit_s,
+        broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout_s},
+        result_backend_transport_options={"visibility_timeout": settings.broker_visibility_timeout_s},
+        broker_connection_retry_on_startup=True,
+        worker_hijack_root_logger=False,
+        task_ignore_result=True,  # results go to storage, never to the result backend
+        worker_send_task_events=True,
+        task_send_sent_event=True,
+    )
+    if settings.broker_url.startswith("sqla+"):
+        # kombu's SQLAlchemy transport polls; a short interval keeps embedded jobs snappy.
+        app.conf.broker_transport_options["polling_interval"] = 0.2
+    return app
+
+
+celery_app = make_celery(get_settings())

@@ -1,0 +1,104 @@
+"""The package stage: one bundle per job, versioned per area, strictly increasing."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy.exc import IntegrityError
+
+from core import __version__ as code_version
+from core.errors import BundleError
+from core.bundles.archive import canonical_json, sha256_file, write_bundle
+from storage import repositories as repo
+from storage.db import session_scope
+from storage.models import Bundle
+from workers.stages import StageContext, _eval_key, _models_key, load_models
+
+
+def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
+    _, tuned = load_models(ctx.blobs, _models_key(ctx, "tune"))
+    evaluation = json.loads(ctx.blobs.get_bytes(_eval_key(ctx)))
+    with session_scope() as s:
+        stages = {st.name: dict(st.counters or {}) for st in repo.job_by_id(s, ctx.job_id).stages}
+
+    def logs(refs):  # noqa: ANN001, ANN202
+        return [{"id": r.id, "sha256": r.sha256, "road_test_id": r.road_test_id} for r in refs]
+
+    return {
+        "area": ctx.area_name,
+        "bundle_version": version,
+        "job_id": ctx.job_id,
+        "created": created,
+        "code_version": code_version,
+        "split": {"by": "log", "train_logs": logs(ctx.train_logs), "eval_logs": logs(ctx.eval_logs)},
+        "annotation": {"samples_annotated": stages.get("annotate", {}).get("samples_annotated"),
+                       "samples_extracted": stages.get("extract", {}).get("samples_extracted")},
+        "evaluation": {"windows": evaluation["windows"], "stride_steps": ctx.cfg.evaluation.stride_steps,
+                       "horizons_s": list(ctx.cfg.evaluation.horizons_s)},
+        "metrics": evaluation["metrics"],
+        "training": {"samples": tuned.get("samples"), "fit": tuned.get("fit", {})},
+        "tuning": tuned.get("tuning", {}),
+        "config": ctx.cfg.as_dict(),
+    }
+
+
+def _metrics_summary(report: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for model, res in report["metrics"].items():
+        out[model] = {f"{m['horizon_s']:g}s": {"ade_m": m["ade_m"], "fde_m": m["fde_m"], "count": m["count"]}
+                      for m in res["overall"]}
+    return out
+
+
+def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+    with session_scope() as s:
+        existing = repo.bundle_for_job(s, ctx.job_id)
+        if existing is not None:
+            return existing.archive_key, {"bundle_id": existing.id, "version": existing.version, "reused": True}
+    models, _ = load_models(ctx.blobs, _models_key(ctx, "tune"))
+    for _attempt in range(5):
+        with session_scope() as s:
+            version = repo.next_bundle_version(s, ctx.area_id)
+        created = datetime.now(UTC).isoformat()
+        report = _report(ctx, version, created)
+        files: dict[str, bytes] = {}
+        entries: dict[str, Any] = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for name, model in models.items():
+                path = model.export(Path(tmp) / f"{name}.json")
+                files[f"models/{name}.json"] = path.read_bytes()
+                entries[name] = {"path": f"models/{name}.json", "backend": "numpy", "output": str(model.output),
+                                 "consumes": list(model.consumes)}
+            manifest = {
+                "area": ctx.area_name, "version": version, "created": created, "code_version": code_version,
+                "job_id": ctx.job_id,
+                "training_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.train_logs],
+                "eval_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.eval_logs],
+                "models": entries, "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
+            }
+            archive = Path(tmp) / "bundle.tar"
+            manifest = write_bundle(archive, manifest, files, report)
+            archive_key = f"bundles/{ctx.area_id}/{ctx.job_id}.tar"
+            report_key = f"bundles/{ctx.area_id}/{ctx.job_id}.report.json"
+            ctx.blobs.put_bytes(report_key, canonical_json(report))
+            ctx.blobs.put_file(archive_key, archive)
+            sha, size = sha256_file(archive), archive.stat().st_size
+        try:
+            with session_scope() as s:
+                row = Bundle(area_id=ctx.area_id, version=version, job_id=ctx.job_id, archive_key=archive_key,
+                             report_key=report_key, sha256=sha, size_bytes=size, manifest=manifest)
+                s.add(row)
+                s.flush()
+                repo.set_job_bundle(s, ctx.job_id, row.id)
+                return archive_key, {"bundle_id": row.id, "version": version, "sha256": sha}
+        except IntegrityError:
+            with session_scope() as s:
+                existing = repo.bundle_for_job(s, ctx.job_id)
+                if existing is not None:  # a redelivered twin of this task finished first
+                    return existing.archive_key, {"bundle_id": existing.id, "version": existing.version}
+            # Another job of this area took the version; build again with the next one.
+    raise BundleError("could not allocate a bundle version after 5 attempts", area=ctx.area_name)
