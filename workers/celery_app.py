@@ -26,8 +26,6 @@ def make_celery(settings: Settings) -> Celery:
         task_queues=[Queue(q) for q in QUEUES],
         task_soft_time_limit=settings.stage_soft_time_limit_s,
         task_time_limit=settings.stage_hard_time_limit_s,
-        broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout_s},
-        result_backend_transport_options={"visibility_timeout": settings.broker_visibility_timeout_s},
         broker_connection_retry_on_startup=True,
         worker_hijack_root_logger=False,
         task_ignore_result=True,  # results go to storage, never to the result backend
@@ -35,8 +33,13 @@ def make_celery(settings: Settings) -> Celery:
         task_send_sent_event=True,
     )
     if settings.broker_url.startswith("sqla+"):
-        # kombu's SQLAlchemy transport polls; a short interval keeps embedded jobs snappy.
-        app.conf.broker_transport_options["polling_interval"] = 0.2
+        # kombu's SQLAlchemy transport hands its options to create_engine(); it has no visibility
+        # timeout (a fetched message is hidden until acked). A busy timeout rides out SQLite locks.
+        app.conf.broker_transport_options = {"connect_args": {"timeout": 30}}
+        app.conf.broker_pool_limit = 1
+    else:
+        app.conf.broker_transport_options = {"visibility_timeout": settings.broker_visibility_timeout_s}
+        app.conf.result_backend_transport_options = {"visibility_timeout": settings.broker_visibility_timeout_s}
     return app
 
 

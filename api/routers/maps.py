@@ -12,7 +12,7 @@ from fastapi.responses import Response
 from api.deps import PrincipalDep, SessionDep, SettingsDep, visible_area
 from api.errors import ApiError, not_found
 from api.schemas import MapVersionPublic
-from core.maps.io import load_map, map_summary
+from core.maps.io import detect_format, load_map, map_summary
 from core.maps.json_format import dump_lane_graph_json
 from storage import repositories as repo
 from storage.blobs import get_blob_store
@@ -49,21 +49,12 @@ async def upload_map(
     version = repo.next_map_version(session, row_area.id)
     key = f"maps/{row_area.id}/{version}.json"
     await run_in_threadpool(get_blob_store().put_bytes, key, normalised)
-    detected = format or _detected_format(data)
+    detected = format or detect_format(data)
     row = MapVersion(area_id=row_area.id, version=version, source_format=detected,
                      sha256=hashlib.sha256(data).hexdigest(), blob_key=key, summary=map_summary(graph))
     session.add(row)
     session.flush()
     return row
-
-
-def _detected_format(data: bytes) -> str:
-    head = data[:512].lstrip()
-    if head.startswith(b"{"):
-        return "fleetcast-json"
-    if b"<osm" in head:
-        return "lanelet2"
-    return "commonroad"
 
 
 @router.get("", response_model=list[MapVersionPublic])

@@ -134,10 +134,11 @@ class _ProtobufFactory(DecoderFactory):
         kind, max_obstacles = self._kind, self._max_obstacles
         if kind is MessageKind.FRAME:
             type_map = _type_map(descriptor)
+            type_names = _type_names(descriptor)
 
             def convert(msg: Any) -> Decoded:
                 _check_obstacle_count(len(msg.obstacles), max_obstacles)
-                return _frame_from_pb(msg, type_map)
+                return _frame_from_pb(msg, type_map, type_names)
         else:
             convert = _FROM_PROTOBUF[kind]
 
@@ -197,25 +198,39 @@ def _check_compatible(embedded: Descriptor, canonical: Descriptor, path: str) ->
             _check_compatible(other.message_type, field.message_type, f"{where}.")
 
 
+def _obstacle_enum(frame_descriptor: Descriptor) -> Any:
+    return frame_descriptor.fields_by_name["obstacles"].message_type.fields_by_name["type"].enum_type
+
+
+def _type_names(frame_descriptor: Descriptor) -> dict[int, str]:
+    return {v.number: v.name for v in _obstacle_enum(frame_descriptor).values}
+
+
 def _type_map(frame_descriptor: Descriptor) -> dict[int, ObstacleType]:
     # Enum numbers are mapped through the names of the embedded enum, so a file is read by its own
     # schema; OBSTACLE_TYPE_UNSPECIFIED (0) maps to nothing and is rejected.
-    enum = frame_descriptor.fields_by_name["obstacles"].message_type.fields_by_name["type"].enum_type
     values = {t.value for t in ObstacleType}
     out: dict[int, ObstacleType] = {}
-    for value in enum.values:
+    for value in _obstacle_enum(frame_descriptor).values:
         name = value.name.removeprefix(_PB_TYPE_PREFIX).lower()
         if name in values:
             out[value.number] = ObstacleType(name)
     return out
 
 
-def _frame_from_pb(msg: PbMessage, type_map: dict[int, ObstacleType]) -> PerceptionFrame:
+def _frame_from_pb(
+    msg: PbMessage, type_map: dict[int, ObstacleType], type_names: dict[int, str]
+) -> PerceptionFrame:
     obstacles = []
     for i, o in enumerate(msg.obstacles):  # type: ignore[attr-defined]
         obstacle_type = type_map.get(o.type)
         if obstacle_type is None:
-            raise ContractError(f"obstacle type {o.type} is not one of {_TYPE_NAMES}", f"obstacles[{i}].type")
+            name = type_names.get(o.type, "not in the schema's enum")
+            raise ContractError(
+                f"obstacle type {o.type} ({name}) is not one of {_TYPE_NAMES}; an unclassified"
+                f" obstacle is {_PB_TYPE_PREFIX}UNKNOWN",
+                f"obstacles[{i}].type",
+            )
         polygon = tuple((p.x, p.y) for p in o.polygon) or None
         obstacles.append(
             Obstacle(o.track_id, obstacle_type, o.x, o.y, o.heading, o.vx, o.vy, o.length, o.width, polygon)

@@ -26,10 +26,10 @@ from mcap.exceptions import (
     RecordLengthLimitExceeded,
     UnsupportedCompressionError,
 )
-from mcap.records import Channel, Footer, McapRecord, Message, Schema
+from mcap.records import Channel, DataEnd, Footer, McapRecord, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 
-from core.errors import LogRejected
+from core.errors import ConfigError, LogRejected
 from core.logs.contract import DriveLog, LogMetadata, ObstacleType, Topics
 from core.logs.decode import Decoder, make_decoder
 from core.logs.schemas import MessageKind
@@ -54,8 +54,8 @@ _FOOTER_RECORD_BYTES = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summa
 # struct.unpack, a garbled string in UTF-8 decoding (ValueError), a garbled zstd/lz4 chunk in the
 # decompressor (ZstdError, RuntimeError), a garbled length in allocation (MemoryError, OverflowError).
 _CORRUPTION = (
-    McapError, ValueError, struct.error, zstandard.ZstdError, RuntimeError, MemoryError, OverflowError,
-    EOFError, IndexError, KeyError,
+    McapError, ValueError, struct.error, zstandard.ZstdError, RuntimeError, OverflowError, EOFError,
+    IndexError, KeyError,
 )
 
 
@@ -71,7 +71,7 @@ def read_log(
         reading = _Reading(file, topics, limits)
         for record in _records(stream, file, limits):
             reading.add(record)
-        _check_end(stream, file, reading.footer)
+        _check_end(stream, file, reading.footer, reading.data_end)
     return reading.finish()
 
 
@@ -89,8 +89,13 @@ def log_stats(log: DriveLog) -> dict[str, Any]:
     }
 
 
-def _kinds(topics: Topics) -> dict[str, MessageKind]:
-    check_topics(topics)
+def _kinds(topics: Topics, file: str) -> dict[str, MessageKind]:
+    try:
+        check_topics(topics)
+    except ConfigError as exc:
+        # Topics come with the upload, so colliding ones reject this log, with the reason, like any
+        # other way the log cannot be read as asked.
+        raise LogRejected(exc.message, file=file, field="topics") from exc
     return {
         topics.obstacles: MessageKind.FRAME,
         topics.pose: MessageKind.POSE,
@@ -105,13 +110,14 @@ class _Reading:
 
     def __init__(self, file: str, topics: Topics, limits: LogLimits) -> None:
         self.file, self.topics, self.limits = file, topics, limits
-        self.kinds = _kinds(topics)
+        self.kinds = _kinds(topics, file)
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.decoders: dict[int, Decoder] = {}
         self.counts: Counter[str] = Counter()
         self.last_ns: dict[str, int] = {}
         self.footer: Footer | None = None
+        self.data_end = False
         self.log = DriveLog(frames=[])
         self.metadata: list[LogMetadata] = []
 
@@ -122,6 +128,8 @@ class _Reading:
             self.channels[record.id] = record
         elif isinstance(record, Schema):
             self.schemas[record.id] = record
+        elif isinstance(record, DataEnd):
+            self.data_end = True
         elif isinstance(record, Footer):
             self.footer = record
 
@@ -220,7 +228,8 @@ def _records(stream: IO[bytes], file: str, limits: LogLimits) -> Iterator[McapRe
             return
         except EndOfFile as exc:
             raise LogRejected(
-                "MCAP file is truncated: it ends before its footer", file=file, offset=stream.tell()
+                "MCAP file is truncated (or a damaged length hides its end): it ends before its footer",
+                file=file, offset=stream.tell(),
             ) from exc
         except InvalidMagic as exc:
             raise LogRejected(
@@ -236,17 +245,29 @@ def _records(stream: IO[bytes], file: str, limits: LogLimits) -> Iterator[McapRe
             ) from exc
         except UnsupportedCompressionError as exc:
             raise LogRejected(f"MCAP chunk uses an {exc}", file=file, offset=stream.tell()) from exc
-        except _CORRUPTION as exc:
+        except MemoryError as exc:
             raise LogRejected(
-                f"MCAP file is corrupt: {type(exc).__name__}: {exc}", file=file, offset=stream.tell()
+                "MCAP file is corrupt: a length field asks for more memory than there is",
+                file=file, offset=stream.tell(),
+            ) from exc
+        except _CORRUPTION as exc:
+            offset = stream.tell()
+            # A record cut short surfaces as a failed unpack of its last field; say what it means.
+            problem = "truncated: it ends inside a record" if stream.read(1) == b"" else "corrupt"
+            raise LogRejected(
+                f"MCAP file is {problem} ({type(exc).__name__}: {exc})", file=file, offset=offset
             ) from exc
         yield record
 
 
-def _check_end(stream: IO[bytes], file: str, footer: Footer | None) -> None:
-    """The summary CRC (which the mcap library does not check) and nothing after the closing magic."""
+def _check_end(stream: IO[bytes], file: str, footer: Footer | None, data_end: bool) -> None:
+    """What the mcap library leaves unchecked at the end: the DataEnd record (a damaged opcode would
+    turn it into a skipped unknown record, and its data-section CRC with it), the summary CRC, and
+    that nothing follows the closing magic."""
     if footer is None:  # StreamReader only stops at a footer; kept as a guard against its changes
         raise LogRejected("MCAP file has no footer", file=file)
+    if not data_end:
+        raise LogRejected("MCAP file is corrupt: it has no DataEnd record", file=file)
     end = stream.tell()
     size = stream.seek(0, io.SEEK_END)
     if size != end:

@@ -41,10 +41,13 @@ def parse_lane_graph_json(data: bytes) -> LaneGraph:
     try:
         _validator()(doc)
     except fastjsonschema.JsonSchemaValueException as exc:
+        where = _element_named_by(doc, exc.path)
+        message = exc.message
+        if exc.rule == "anyOf" and len(exc.path) == 3 and "lane" in where:
+            # The only anyOf on a lane: the generic "cannot be validated by any definition" says nothing.
+            message = f"{exc.name} needs a centerline or both left_boundary and right_boundary"
         raise MapImportError(
-            f"map does not match the lane-graph schema: {exc.message}",
-            field=exc.name,
-            **_element_named_by(doc, exc.path),
+            f"map does not match the lane-graph schema: {message}", field=exc.name, **where
         ) from exc
     graph = LaneGraph(lanes=_unique(doc["lanes"], "lane", _lane_from_json))
     graph.junctions = _unique(doc.get("junctions", []), "junction", _junction_from_json)
@@ -88,12 +91,13 @@ def _load_json(data: bytes) -> dict[str, Any]:
 
 def _element_named_by(doc: dict[str, Any], path: list[Any]) -> dict[str, str]:
     """{'lane': id} for an error under lanes[i], so the message names the element and not an index."""
-    if len(path) >= 3 and path[1] in ("lanes", "junctions", "crosswalks") and isinstance(path[2], int):
-        kind = path[1][:-1]
-        element = doc[path[1]][path[2]]
-        element_id = element.get("id") if isinstance(element, dict) else None
-        return {kind: element_id if isinstance(element_id, str) else f"#{path[2]}"}
-    return {}
+    # fastjsonschema gives the path as ["data", "lanes", "3", ...], indices as strings.
+    if len(path) < 3 or path[1] not in ("lanes", "junctions", "crosswalks") or not str(path[2]).isdigit():
+        return {}
+    kind, index = path[1][:-1], int(path[2])
+    element = doc[path[1]][index]
+    element_id = element.get("id") if isinstance(element, dict) else None
+    return {kind: element_id if isinstance(element_id, str) else f"#{index}"}
 
 
 def _unique(items: list[dict[str, Any]], kind: str, build: Callable[[dict[str, Any]], Any]) -> dict[str, Any]:

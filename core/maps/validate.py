@@ -57,7 +57,7 @@ def _check_lane(key: str, lane: Lane, graph: LaneGraph) -> None:
         raise MapImportError(
             "speed_limit_mps must be a positive number", lane=key, speed_limit_mps=lane.speed_limit_mps
         )
-    for relation in ("predecessors", "successors"):
+    for relation in ("successors", "predecessors"):
         for other in getattr(lane, relation):
             field = relation[:-1]
             if other == key:

@@ -1,0 +1,58 @@
+from tests.api.conftest import GEOFENCE, auth
+
+
+def test_missing_and_invalid_keys_get_401(app_client, areas):
+    r = app_client.get("/v1/areas")
+    assert r.status_code == 401 and "missing API key" in r.json()["message"]
+    r = app_client.get("/v1/areas", headers=auth("fck_nothere_secret"))
+    assert r.status_code == 401 and "invalid" in r.json()["message"]
+
+
+def test_keys_see_only_their_areas_and_out_of_scope_looks_like_missing(app_client, keys, areas):
+    names = [a["name"] for a in app_client.get("/v1/areas", headers=auth(keys["uploader"])).json()]
+    assert names == ["alpha"]
+    out_of_scope = app_client.get("/v1/areas/beta", headers=auth(keys["uploader"]))
+    missing = app_client.get("/v1/areas/nowhere", headers=auth(keys["uploader"]))
+    assert out_of_scope.status_code == missing.status_code == 404
+    assert out_of_scope.json()["message"].replace("beta", "X") == missing.json()["message"].replace("nowhere", "X")
+
+
+def test_roles(app_client, keys, areas):
+    body = {"name": "gamma", "geofence": GEOFENCE, "origin_lat": 34.1, "origin_lon": -118.3}
+    r = app_client.post("/v1/areas", headers=auth(keys["uploader"]), json=body)
+    assert r.status_code == 403 and "admin" in r.json()["message"]
+    r = app_client.post("/v1/areas/alpha/logs", headers=auth(keys["vehicle"]), content=b"x")
+    assert r.status_code == 403
+    r = app_client.post("/v1/areas/alpha/jobs", headers=auth(keys["vehicle"]), json={})
+    assert r.status_code == 403
+
+
+def test_revoked_key_is_refused(app_client, keys, areas):
+    from storage.db import session_scope
+    from storage.keys import create_key, revoke_key
+
+    with session_scope() as s:
+        row, token = create_key(s, "vehicle", ["alpha"], "to revoke")
+        prefix = row.prefix
+    assert app_client.get("/v1/areas", headers=auth(token)).status_code == 200
+    with session_scope() as s:
+        revoke_key(s, prefix)
+    assert app_client.get("/v1/areas", headers=auth(token)).status_code == 401
+
+
+def test_area_validation_errors_are_readable(app_client, keys, areas):
+    r = app_client.post("/v1/areas", headers=auth(keys["admin"]),
+                        json={"name": "Bad Name", "geofence": [[0, 0]], "origin_lat": 95, "origin_lon": 0})
+    assert r.status_code == 422
+    msg = r.json()["message"]
+    assert "name" in msg and "geofence" in msg and "origin_lat" in msg
+    r = app_client.post("/v1/areas", headers=auth(keys["admin"]),
+                        json={"name": "alpha", "geofence": GEOFENCE, "origin_lat": 1, "origin_lon": 1})
+    assert r.status_code == 409
+
+
+def test_health(app_client):
+    assert app_client.get("/healthz").json()["status"] == "ok"
+    ready = app_client.get("/readyz")
+    assert ready.status_code == 200, ready.text
+    assert ready.json()["checks"] == {"database": "ok", "broker": "ok", "storage": "ok"}

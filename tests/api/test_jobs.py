@@ -1,0 +1,135 @@
+import io
+import json
+import tarfile
+
+import pytest
+
+from core.bundles.archive import read_verified_bundle
+from tests.api.conftest import auth, wait_job, wait_log
+from tests.support import straight_line_log, wait_for
+
+
+@pytest.fixture(scope="module")
+def alpha_logs(app_client, keys, areas, tmp_path_factory):
+    d = tmp_path_factory.mktemp("joblogs")
+    ids = []
+    for i in range(3):
+        path = straight_line_log(d / f"j{i}.mcap", n_tracks=3 + i, seconds=14.0, road_test_id=f"rt-job-{i}")
+        r = app_client.post("/v1/areas/alpha/logs", headers=auth(keys["uploader"]), content=path.read_bytes())
+        assert wait_log(app_client, keys["uploader"], "alpha", r.json()["id"])["status"] == "valid"
+        ids.append(r.json()["id"])
+    return ids
+
+
+def _start(client, key, **body):
+    return client.post("/v1/areas/alpha/jobs", headers=auth(key), json=body)
+
+
+def test_job_config_errors_are_422_and_named(app_client, keys, alpha_logs):
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, models=["nope"])
+    assert r.status_code == 422 and "unknown model 'nope'" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, config={"annotate": {"horizon": 3}})
+    assert r.status_code == 422 and "horizon" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, stages=["train"])
+    assert r.status_code == 422 and "prefix" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs[:1])
+    assert r.status_code == 422 and "at least one training and one held-out log" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=["not-a-log"])
+    assert r.status_code == 422 and "not-a-log" in r.json()["message"]
+
+
+def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path):
+    h = auth(keys["uploader"])
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]])
+    assert r.status_code == 202, r.text
+    job = wait_job(app_client, keys["uploader"], r.json()["id"])
+    assert job["state"] == "succeeded", job
+    assert [s["name"] for s in job["stages"]] == ["validate", "annotate", "extract", "train", "tune",
+                                                  "evaluate", "package"]
+    assert all(s["state"] == "succeeded" and s["progress"] == 1.0 for s in job["stages"])
+    annotate = next(s for s in job["stages"] if s["name"] == "annotate")
+    assert annotate["counters"]["samples_annotated"] == (3 + 4 + 5) * 140
+
+    vh = auth(keys["vehicle"])
+    latest = app_client.get("/v1/areas/alpha/bundles/latest", headers=vh)
+    assert latest.status_code == 200 and latest.json()["id"] == job["bundle_id"]
+    etag = latest.headers["etag"]
+    again = app_client.get("/v1/areas/alpha/bundles/latest", headers={**vh, "If-None-Match": etag})
+    assert again.status_code == 304 and again.content == b""
+
+    archive = app_client.get(f"/v1/bundles/{job['bundle_id']}/archive", headers=vh)
+    assert archive.status_code == 200
+    path = tmp_path / "b.tar"
+    path.write_bytes(archive.content)
+    manifest, files = read_verified_bundle(path)
+    assert manifest["area"] == "alpha" and set(manifest["models"]) == {"constant_velocity", "kalman"}
+    assert [x["id"] for x in manifest["eval_logs"]] == [alpha_logs[2]]
+
+    report = app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=vh).json()
+    assert report == json.loads(files["report.json"])
+    cv = {m["horizon_s"]: m for m in report["metrics"]["constant_velocity"]["overall"]}
+    # Straight lines at constant speed: constant velocity is exact, the KF nearly so.
+    assert cv[3.0]["count"] > 0 and cv[3.0]["ade_m"] < 1e-6
+    kf = {m["horizon_s"]: m for m in report["metrics"]["kalman"]["overall"]}
+    assert kf[3.0]["ade_m"] < 0.05
+    assert report["tuning"]["kalman"]["chosen"] in report["config"]["tune"]["kalman_process_noise_grid"]
+    with tarfile.open(fileobj=io.BytesIO(archive.content)) as tar:
+        assert tar.getnames()[0] == "manifest.json"
+    assert app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=auth(keys["other"])).status_code == 404
+    assert app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=h).status_code == 200
+
+
+def test_versions_increase_and_stages_reuse_finished_work(app_client, keys, alpha_logs):
+    before = app_client.get("/v1/areas/alpha/bundles", headers=auth(keys["uploader"])).json()
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]])
+    job = wait_job(app_client, keys["uploader"], r.json()["id"])
+    assert job["state"] == "succeeded"
+    stages = {s["name"]: s for s in job["stages"]}
+    assert stages["annotate"]["counters"]["logs_reused"] == 3
+    assert stages["train"]["counters"].get("reused") is True
+    after = app_client.get("/v1/areas/alpha/bundles", headers=auth(keys["uploader"])).json()
+    versions = [b["version"] for b in after]
+    assert len(after) == len(before) + 1 and versions == sorted(versions, reverse=True)
+    assert len(set(versions)) == len(versions)
+
+
+def test_failed_stage_names_itself_and_retry_resumes_there(app_client, keys, alpha_logs, test_home):
+    from storage.blobs import get_blob_store
+    from storage.db import session_scope
+    from storage import repositories as repo
+
+    with session_scope() as s:
+        row = repo.log_by_id(s, alpha_logs[0])
+        key = row.blob_key
+    store = get_blob_store()
+    saved = store.get_bytes(key)
+    store.delete(key)
+    try:
+        r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[1]],
+                   config={"annotate": {"horizon_s": 6.0}})
+        job = wait_job(app_client, keys["uploader"], r.json()["id"])
+    finally:
+        store.put_bytes(key, saved)
+    assert job["state"] == "failed"
+    assert job["reason"].startswith("stage annotate failed") and "blob not found" in job["reason"]
+    r = app_client.post(f"/v1/jobs/{job['id']}/retry", headers=auth(keys["uploader"]))
+    assert r.status_code == 202
+    job = wait_job(app_client, keys["uploader"], job["id"])
+    assert job["state"] == "succeeded", job
+    stages = {s["name"]: s for s in job["stages"]}
+    assert stages["validate"]["attempts"] == 1 and stages["annotate"]["attempts"] == 2
+
+
+def test_cancel_stops_a_job(app_client, keys, alpha_logs):
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, config={"evaluation": {"stride_steps": 5}})
+    job_id = r.json()["id"]
+    c = app_client.post(f"/v1/jobs/{job_id}/cancel", headers=auth(keys["uploader"]))
+    assert c.status_code == 200 and c.json()["state"] == "cancelled"
+    # Whatever the worker was doing, the job stays cancelled and makes no bundle.
+    wait_for(lambda: all(s["state"] != "running" for s in
+                         app_client.get(f"/v1/jobs/{job_id}", headers=auth(keys["uploader"])).json()["stages"]),
+             30, "no stage running")
+    job = app_client.get(f"/v1/jobs/{job_id}", headers=auth(keys["uploader"])).json()
+    assert job["state"] == "cancelled" and job["bundle_id"] is None
+    again = app_client.post(f"/v1/jobs/{job_id}/cancel", headers=auth(keys["uploader"]))
+    assert again.status_code == 409

@@ -1,0 +1,93 @@
+"""The checked-in schema files agree with each other, so the .proto, the compiled descriptor set and
+the JSON Schemas cannot drift apart."""
+
+import fastjsonschema
+import pytest
+from google.protobuf.descriptor import FieldDescriptor
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+from core.logs.contract import ObstacleType
+from core.logs.schemas import (
+    JSON_SCHEMA_PATHS,
+    PROTO_NAMES,
+    MessageKind,
+    descriptor_set_bytes,
+    json_schema,
+    message_class,
+)
+
+
+def test_checked_in_descriptor_set_is_what_protoc_makes_of_the_proto():
+    pytest.importorskip("grpc_tools", reason="grpcio-tools (a dev dependency) compiles the .proto")
+    from core.logs.schemas.build_descriptors import build_descriptor_set
+
+    fresh = FileDescriptorSet.FromString(build_descriptor_set())
+    checked_in = FileDescriptorSet.FromString(descriptor_set_bytes())
+    # Compared as messages, not bytes: field order in the serialization is not part of the contract.
+    assert fresh == checked_in, (
+        "core/logs/schemas/fleetcast_log.fds is stale: run python -m core.logs.schemas.build_descriptors"
+    )
+
+
+def _resolve(schema: dict, node: dict) -> dict:
+    ref = node.get("$ref")
+    if ref is None:
+        return node
+    assert ref.startswith("#/definitions/"), ref
+    return schema["definitions"][ref.removeprefix("#/definitions/")]
+
+
+def _json_type(prop: dict) -> str:
+    if "enum" in prop:
+        return "enum"
+    kinds = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
+    return next(k for k in kinds if k != "null")
+
+
+_PB_TO_JSON = {
+    FieldDescriptor.TYPE_DOUBLE: "number",
+    FieldDescriptor.TYPE_INT64: "integer",
+    FieldDescriptor.TYPE_STRING: "string",
+    FieldDescriptor.TYPE_ENUM: "enum",
+}
+
+
+def _compare(schema: dict, node: dict, descriptor, where: str) -> None:
+    node = _resolve(schema, node)
+    props = node["properties"]
+    fields = {f.name: f for f in descriptor.fields}
+    assert set(props) == set(fields), f"{where}: JSON {sorted(props)} vs proto {sorted(fields)}"
+    for name, field in fields.items():
+        prop = _resolve(schema, props[name])
+        if field.is_repeated:
+            assert _json_type(prop) == "array", f"{where}.{name} is repeated in the proto"
+            prop = _resolve(schema, prop["items"])
+        if field.type == FieldDescriptor.TYPE_MESSAGE:
+            _compare(schema, prop, field.message_type, f"{where}.{name}")
+        else:
+            assert _json_type(prop) == _PB_TO_JSON[field.type], f"{where}.{name}"
+
+
+@pytest.mark.parametrize("kind", list(MessageKind))
+def test_json_schema_has_the_protobuf_message_fields_and_types(kind):
+    schema = json_schema(kind)
+    assert schema["title"] == PROTO_NAMES[kind]
+    _compare(schema, schema, message_class(kind).DESCRIPTOR, PROTO_NAMES[kind])
+
+
+def test_obstacle_type_enums_match_the_domain_type():
+    frame = json_schema(MessageKind.FRAME)
+    assert frame["definitions"]["Obstacle"]["properties"]["type"]["enum"] == [t.value for t in ObstacleType]
+    enum = message_class(MessageKind.FRAME).DESCRIPTOR.fields_by_name["obstacles"].message_type.fields_by_name[
+        "type"
+    ].enum_type
+    assert [v.name for v in enum.values] == ["OBSTACLE_TYPE_UNSPECIFIED"] + [
+        f"OBSTACLE_TYPE_{t.name}" for t in ObstacleType
+    ]
+
+
+@pytest.mark.parametrize("kind", list(MessageKind))
+def test_json_schemas_compile_as_draft_07(kind):
+    assert JSON_SCHEMA_PATHS[kind].is_file()
+    assert json_schema(kind)["$schema"] == "http://json-schema.org/draft-07/schema#"
+    fastjsonschema.compile(json_schema(kind))
