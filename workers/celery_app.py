@@ -44,3 +44,13 @@ def make_celery(settings: Settings) -> Celery:
 
 
 celery_app = make_celery(get_settings())
+
+
+def declare_queues(app: Celery | None = None) -> None:
+    """Create the queues before any worker or API process starts. kombu's SQLAlchemy transport creates
+    a queue row on first use and two processes doing so at once crash one of them on the unique name."""
+    app = app or celery_app
+    with app.connection_for_write() as conn:
+        channel = conn.default_channel
+        for name in QUEUES:
+            channel.queue_declare(queue=name, durable=True, auto_delete=False)

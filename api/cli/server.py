@@ -31,6 +31,9 @@ def prepare_service(migrate: bool = True) -> str | None:
     if migrate:
         upgrade_to_head(settings.database_url)
     clean_spool(settings.home_dir)
+    from workers.celery_app import declare_queues
+
+    declare_queues()
     if settings.storage_backend == "local":
         from storage.blobs import get_blob_store
 

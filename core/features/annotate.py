@@ -37,7 +37,7 @@ def annotate_tracks(
 ) -> FeatureTable:
     """Future positions at `step_s` up to `horizon_s`, with a validity mask, for every track sample.
 
-    Columns: future_xy (N, T, 2) float32 in the map frame, future_valid (N, T) bool, type (N,) int8.
+    Columns: future_xy (N, T, 2) float64 in the map frame (float32 would cost centimetres far from the origin), future_valid (N, T) bool, type (N,) int8.
     """
     offsets = np.arange(1, config.steps + 1) * config.step_s
     ids, stamps, futures, valids, types = [], [], [], [], []
@@ -48,7 +48,7 @@ def annotate_tracks(
         fut, ok = sample_track(t_s, xy, t_s[:, None] + offsets[None, :], config.max_gap_s)
         ids.append(np.full(len(t_s), track_id))
         stamps.append(tr.timestamps_ns)
-        futures.append(fut.astype(np.float32))
+        futures.append(fut)
         valids.append(ok)
         types.append(np.full(len(t_s), _type_code(tr), dtype=np.int8))
         if progress:
@@ -56,7 +56,7 @@ def annotate_tracks(
     if not items:
         empty = np.zeros((0,), dtype=np.int64)
         return FeatureTable(road_test_id, np.zeros((0,), dtype=str), empty, {
-            "future_xy": np.zeros((0, config.steps, 2), np.float32),
+            "future_xy": np.zeros((0, config.steps, 2)),
             "future_valid": np.zeros((0, config.steps), bool),
             "type": np.zeros((0,), np.int8),
         })

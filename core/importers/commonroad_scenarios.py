@@ -27,9 +27,16 @@ import numpy as np
 from core.errors import ConfigError, ImportDataError, MapImportError
 from core.importers.alignment import Translation, solve_translation
 from core.importers.commonroad_xml import CrScenario, read_scenario
-from core.importers.overlap import AlignedTrack, OverlapConfig, connected_groups, shared_vehicles
+from core.importers.overlap import (
+    DEFAULT_OVERLAP,
+    AlignedTrack,
+    OverlapConfig,
+    connected_groups,
+    shared_vehicles,
+)
 from core.importers.staging import staged_directory
 from core.logs.contract import DriveLog, LogMetadata, Obstacle, PerceptionFrame, Topics
+from core.logs.validate import DEFAULT_TOPICS, validate_log
 from core.logs.writer import write_log
 from core.maps.commonroad import parse_commonroad_map
 from core.maps.json_format import dump_lane_graph_json
@@ -88,19 +95,21 @@ def import_commonroad(
     out_dir: Path | str,
     encoding: str = "json",
     *,
-    topics: Topics = Topics(),
+    topics: Topics = DEFAULT_TOPICS,
     vehicle_id: str = "ngsim",
-    overlap: OverlapConfig = OverlapConfig(),
+    overlap: OverlapConfig = DEFAULT_OVERLAP,
 ) -> list[ImportedArea]:
     """Import scenario files (gzipped or plain XML) into one area per map id, sorted by map id."""
     if encoding not in ("json", "protobuf"):
         raise ConfigError("log encoding must be 'json' or 'protobuf'", encoding=encoding)
     by_area = _group_by_map_id([read_scenario(Path(f)) for f in files])
-    plans = [_plan_area(m, by_area[m], vehicle_id, overlap) for m in sorted(by_area)]
+    plans = [_plan_area(m, by_area[m], vehicle_id, overlap, topics) for m in sorted(by_area)]
     return [_write_area(plan, Path(out_dir), encoding, topics) for plan in plans]
 
 
-def scenario_to_log(scenario: CrScenario, offset_m: tuple[float, float], area: str, vehicle_id: str) -> DriveLog:
+def scenario_to_log(
+    scenario: CrScenario, offset_m: tuple[float, float], area: str, vehicle_id: str
+) -> DriveLog:
     """One frame per time step from the first to the last state of any obstacle, obstacles by track id."""
     if not scenario.obstacles:
         raise ImportDataError("scenario has no dynamic obstacles", file=str(scenario.source))
@@ -141,15 +150,25 @@ def _group_by_map_id(scenarios: list[CrScenario]) -> dict[str, list[CrScenario]]
     return out
 
 
-def _plan_area(map_id: str, scenarios: list[CrScenario], vehicle_id: str, cfg: OverlapConfig) -> _AreaPlan:
+def _plan_area(
+    map_id: str, scenarios: list[CrScenario], vehicle_id: str, cfg: OverlapConfig, topics: Topics
+) -> _AreaPlan:
     ref = scenarios[0]
     try:
         graph = parse_commonroad_map(ref.raw)
         map_json = dump_lane_graph_json(graph)
     except MapImportError as exc:
         raise ImportDataError(f"lane graph: {exc.message}", file=str(ref.source), **exc.where) from exc
-    translations = [solve_translation(ref.lanelet_points, s.lanelet_points, source=s.source) for s in scenarios]
-    logs = [scenario_to_log(s, t.offset_m, map_id, vehicle_id) for s, t in zip(scenarios, translations, strict=True)]
+    translations = [
+        solve_translation(ref.lanelet_points, s.lanelet_points, source=s.source) for s in scenarios
+    ]
+    logs = [
+        scenario_to_log(s, t.offset_m, map_id, vehicle_id)
+        for s, t in zip(scenarios, translations, strict=True)
+    ]
+    for s, log in zip(scenarios, logs, strict=True):
+        # The writer validates too, but only once writing has begun; bad input must fail before that.
+        validate_log(log, topics, file=str(s.source))
     overlap_doc, groups = _overlap(scenarios, translations, cfg)
     id_groups = _track_id_groups(scenarios)
     overlap_doc["track_id_groups"] = id_groups
@@ -219,7 +238,9 @@ def _write_area(plan: _AreaPlan, out_dir: Path, encoding: str, topics: Topics) -
         (stage / "logs").mkdir()
         (stage / "map.json").write_bytes(plan.map_json)
         (stage / "alignment.json").write_text(json.dumps(alignment, indent=1) + "\n", encoding="utf-8")
-        (stage / "overlap_groups.json").write_text(json.dumps(plan.overlap_doc, indent=1) + "\n", encoding="utf-8")
+        (stage / "overlap_groups.json").write_text(
+            json.dumps(plan.overlap_doc, indent=1) + "\n", encoding="utf-8"
+        )
         for s, log in zip(plan.scenarios, plan.logs, strict=True):
             write_log(stage / "logs" / f"{s.benchmark_id}.mcap", log, encoding=encoding, topics=topics)
     scenarios = [

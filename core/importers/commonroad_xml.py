@@ -120,7 +120,9 @@ def _parse(path: Path, data: bytes, raw: bytes) -> CrScenario:
             # Top-level elements are done with; dropping them keeps memory flat on long files.
             root.clear()
     if not _BENCHMARK_ID.fullmatch(benchmark_id):
-        raise ImportDataError("missing or unsafe benchmarkID on <commonRoad>", file=str(path), value=benchmark_id)
+        raise ImportDataError(
+            "missing or unsafe benchmarkID on <commonRoad>", file=str(path), value=benchmark_id
+        )
     map_id_of(benchmark_id, path)
     if time_step_s <= 0:
         raise ImportDataError("timeStepSize must be positive", file=str(path), value=time_step_s)

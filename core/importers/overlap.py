@@ -25,6 +25,9 @@ class OverlapConfig:
     min_speed_mps: float = 0.5  # states slower than this cannot pin a time shift and are not indexed
 
 
+DEFAULT_OVERLAP = OverlapConfig()
+
+
 @dataclass(frozen=True, slots=True)
 class AlignedTrack:
     id: str
@@ -41,7 +44,7 @@ class SharedVehicle:
 
 
 def shared_vehicles(
-    a: list[AlignedTrack], b: list[AlignedTrack], time_step_s: float, cfg: OverlapConfig = OverlapConfig()
+    a: list[AlignedTrack], b: list[AlignedTrack], time_step_s: float, cfg: OverlapConfig = DEFAULT_OVERLAP
 ) -> list[SharedVehicle]:
     """Pairs (track of a, track of b) that are the same vehicle, sorted by track ids."""
     ia_track, ia_step, ia_xy = _moving_states(a, time_step_s, cfg)

@@ -125,7 +125,9 @@ class _ProtobufFactory(DecoderFactory):
             parse = ProtobufDecoderFactory().decoder_for(message_encoding, schema)
             # Parsing nothing yields an empty message: the cheapest way to reach the class's descriptor.
             descriptor = parse(b"").DESCRIPTOR  # type: ignore[misc]
-        except (DecodeError, McapError, TypeError, KeyError, ValueError) as exc:
+        # What a bad embedded set raises: DecodeError (not a FileDescriptorSet), McapError (the message
+        # is not in it), and for an unresolvable file or type TypeError (upb) or KeyError (pure Python).
+        except (DecodeError, McapError, TypeError, KeyError) as exc:
             raise ContractError(
                 f"the channel's protobuf schema {schema.name!r} cannot be loaded"
                 f" from its FileDescriptorSet: {exc}"
@@ -163,7 +165,7 @@ def _check_obstacle_count(count: int, max_obstacles: int) -> None:
 def _json_field(path: list[str]) -> str | None:
     # fastjsonschema's path is ["data", "obstacles", "3", "x"]; rendered as obstacles[3].x.
     out = ""
-    for part in path[1:]:
+    for part in map(str, path[1:]):
         out += f"[{part}]" if part.isdigit() else (f".{part}" if out else part)
     return out or None
 

@@ -50,13 +50,11 @@ __all__ = ["DEFAULT_LIMITS", "DEFAULT_TOPICS", "LogLimits", "log_stats", "read_l
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_RECORD_BYTES = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
-# What the mcap parser raises on damaged bytes besides its own McapError: a short read fails in
-# struct.unpack, a garbled string in UTF-8 decoding (ValueError), a garbled zstd/lz4 chunk in the
-# decompressor (ZstdError, RuntimeError), a garbled length in allocation (MemoryError, OverflowError).
-_CORRUPTION = (
-    McapError, ValueError, struct.error, zstandard.ZstdError, RuntimeError, OverflowError, EOFError,
-    IndexError, KeyError,
-)
+# What the mcap parser raises on damaged bytes besides its own McapError, found by flipping every byte
+# of sample files: a short read fails in struct.unpack, a garbled string in UTF-8 decoding
+# (ValueError), a garbled chunk in the decompressor (zstd: ZstdError, lz4: RuntimeError), and an
+# 8-byte length too large for read() raises OverflowError. MemoryError is handled on its own.
+_CORRUPTION = (McapError, ValueError, struct.error, zstandard.ZstdError, RuntimeError, OverflowError)
 
 
 def read_log(

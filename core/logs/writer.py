@@ -12,6 +12,7 @@ import json
 import os
 import tempfile
 from collections.abc import Callable, Iterator
+from functools import cache
 from typing import Any, Literal
 
 from mcap.writer import CompressionType, Writer
@@ -23,6 +24,7 @@ from core.logs.contract import (
     EgoPose,
     LogMetadata,
     Obstacle,
+    ObstacleType,
     PerceptionFrame,
     PlannedTrajectory,
     Topics,
@@ -37,7 +39,6 @@ from core.logs.schemas import (
 from core.logs.validate import DEFAULT_TOPICS, check_topics, validate_log
 
 Encoding = Literal["json", "protobuf"]
-_PB_TYPES = {"vehicle": 1, "pedestrian": 2, "bicycle": 3, "unknown": 4}  # fleetcast_log.proto
 
 
 def write_log(
@@ -46,8 +47,9 @@ def write_log(
     encoding: Encoding = "json",
     topics: Topics = DEFAULT_TOPICS,
 ) -> None:
-    """Write `log` to `path` atomically. Raises LogRejected (and writes nothing) when the log breaks
-    the contract, so every file this writes passes read_log with the default limits' rules."""
+    """Write `log` to `path` atomically. Raises LogRejected, writing nothing, when the log breaks the
+    contract, so read_log accepts whatever this writes (up to the reader's limits, which are policy
+    of the reading side and not checked here)."""
     if encoding not in _SERIALIZERS:
         raise ConfigError(f"encoding must be 'json' or 'protobuf', not {encoding!r}", field="encoding")
     file = os.fspath(path)
@@ -70,8 +72,8 @@ def write_log(
 
 
 def _write(stream: Any, log: DriveLog, encoding: Encoding, topics: Topics) -> None:
-    # zstd ships with the mcap package (it depends on zstandard), so compression costs no extra dependency.
-    # Data CRCs on: the reader checks every CRC it is given.
+    # zstd: the mcap package depends on zstandard, so compression costs no extra dependency.
+    # Data CRCs on as well as chunk CRCs: the reader checks every CRC it is given.
     writer = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)
     writer.start(profile="", library=f"fleetcast {__version__}")
     serialize = _SERIALIZERS[encoding]
@@ -148,11 +150,20 @@ def _to_json(kind: MessageKind, m: Any) -> bytes:
     return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
 
 
+@cache
+def _pb_type_numbers() -> dict[str, int]:
+    # From the descriptor rather than a literal table, so the numbers cannot drift from the .proto.
+    obstacle = message_class(MessageKind.FRAME).DESCRIPTOR.fields_by_name["obstacles"].message_type
+    enum = obstacle.fields_by_name["type"].enum_type
+    return {t.value: enum.values_by_name[f"OBSTACLE_TYPE_{t.name}"].number for t in ObstacleType}
+
+
 def _frame_pb(m: PerceptionFrame) -> Any:
     msg = message_class(MessageKind.FRAME)(timestamp_ns=m.timestamp_ns)
+    numbers = _pb_type_numbers()
     for o in m.obstacles:
         ob = msg.obstacles.add(
-            track_id=o.track_id, type=_PB_TYPES[str(o.type)], x=o.x, y=o.y, heading=o.heading,
+            track_id=o.track_id, type=numbers[str(o.type)], x=o.x, y=o.y, heading=o.heading,
             vx=o.vx, vy=o.vy, length=o.length, width=o.width,
         )
         for px, py in o.polygon or ():

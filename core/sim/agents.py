@@ -16,7 +16,7 @@ import numpy as np
 from core.logs.contract import ObstacleType
 from core.sim.demo_map import ARMS, LEFT_OF, OPPOSITE, RIGHT_OF, DemoLayout
 from core.sim.paths import LaneChange, Path, route_path
-from core.sim.profiles import DT_S, MotionLimits, Motion, rolling_motion, stopping_motion
+from core.sim.profiles import DT_S, Motion, MotionLimits, rolling_motion, stopping_motion
 from core.sim.tracks import Track
 
 
@@ -28,7 +28,13 @@ class Manoeuvre(StrEnum):
 
 
 # The mix of manoeuvres, drawn as shuffled blocks so every manoeuvre appears once n_vehicles >= 5.
-MANOEUVRE_BLOCK = (Manoeuvre.STRAIGHT, Manoeuvre.STRAIGHT, Manoeuvre.LEFT, Manoeuvre.RIGHT, Manoeuvre.LANE_CHANGE)
+MANOEUVRE_BLOCK = (
+    Manoeuvre.STRAIGHT,
+    Manoeuvre.STRAIGHT,
+    Manoeuvre.LEFT,
+    Manoeuvre.RIGHT,
+    Manoeuvre.LANE_CHANGE,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +86,9 @@ def manoeuvre_sequence(rng: np.random.Generator, n: int) -> list[Manoeuvre]:
     return out[:n]
 
 
-def plan_vehicle(layout: DemoLayout, manoeuvre: Manoeuvre, rng: np.random.Generator, cfg: VehicleConfig) -> VehiclePlan:
+def plan_vehicle(
+    layout: DemoLayout, manoeuvre: Manoeuvre, rng: np.random.Generator, cfg: VehicleConfig
+) -> VehiclePlan:
     truck = rng.random() < cfg.truck_share
     length = rng.uniform(*(cfg.truck_length_m if truck else cfg.car_length_m))
     width = rng.uniform(*(cfg.truck_width_m if truck else cfg.car_width_m))
@@ -91,26 +99,51 @@ def plan_vehicle(layout: DemoLayout, manoeuvre: Manoeuvre, rng: np.random.Genera
     rolling = rolling_motion(path, speed, cfg.limits)
     # The vehicle's centre stops half a length before the stop line, so its front does not reach the
     # crosswalk in front of the junction.
-    stop_s = path.entry_s(route.junction_lane) - (layout.stop_distance_m() - layout.config.junction_half_size_m)
+    stop_s = path.entry_s(route.junction_lane) - (
+        layout.stop_distance_m() - layout.config.junction_half_size_m
+    )
     stop_s -= 0.5 * length
     stopping = stopping_motion(path, speed, stop_s, cfg.limits) if stop_s > 20.0 else None
     return VehiclePlan(route, path, float(length), float(width), rolling, stopping)
 
 
-def vehicle_track(track_id: str, plan: VehiclePlan, motion: Motion, start_step: int, margin_m: float) -> Track:
+def vehicle_track(
+    track_id: str, plan: VehiclePlan, motion: Motion, start_step: int, margin_m: float
+) -> Track:
     xy, heading = plan.path.at(motion.s)
-    return Track(track_id, ObstacleType.VEHICLE, plan.length_m, plan.width_m, start_step, xy, heading,
-                 motion.v.copy(), margin_m)
+    return Track(
+        track_id,
+        ObstacleType.VEHICLE,
+        plan.length_m,
+        plan.width_m,
+        start_step,
+        xy,
+        heading,
+        motion.v.copy(),
+        margin_m,
+    )
 
 
 # Long routes for the ego (entry arm, lane, turn), each through the junction and along the straight
 # section, so that a minute of driving stays on the map.
-_EGO_ROUTES = (("W", 1, "straight"), ("E", 1, "straight"), ("N", 1, "right"), ("S", 0, "left"),
-               ("W", 0, "left"), ("W", 1, "right"))
+_EGO_ROUTES = (
+    ("W", 1, "straight"),
+    ("E", 1, "straight"),
+    ("N", 1, "right"),
+    ("S", 0, "left"),
+    ("W", 0, "left"),
+    ("W", 1, "right"),
+)
 
 
-def ego_track(layout: DemoLayout, rng: np.random.Generator, duration_s: float, cfg: EgoConfig,
-              limits: MotionLimits, junction_speed_mps: float) -> tuple[Track, Manoeuvre]:
+def ego_track(
+    layout: DemoLayout,
+    rng: np.random.Generator,
+    duration_s: float,
+    cfg: EgoConfig,
+    limits: MotionLimits,
+    junction_speed_mps: float,
+) -> tuple[Track, Manoeuvre]:
     """The ego from step 0, extended (standing at the route end if need be) past the log by the plan
     horizon, so that every frame can publish a full plan."""
     arm, lane, turn = _EGO_ROUTES[int(rng.integers(len(_EGO_ROUTES)))]
@@ -124,7 +157,9 @@ def ego_track(layout: DemoLayout, rng: np.random.Generator, duration_s: float, c
     s = np.concatenate([motion.s, np.full(max(0, n - len(motion.s)), motion.s[-1])])[:n]
     v = np.concatenate([motion.v, np.zeros(max(0, n - len(motion.v)))])[:n]
     xy, heading = path.at(s)
-    return Track("ego", ObstacleType.VEHICLE, cfg.length_m, cfg.width_m, 0, xy, heading, v, 0.6), Manoeuvre(turn)
+    return Track("ego", ObstacleType.VEHICLE, cfg.length_m, cfg.width_m, 0, xy, heading, v, 0.6), Manoeuvre(
+        turn
+    )
 
 
 def _speed_caps(layout: DemoLayout, path: Path, cruise: float, junction_speed: float) -> np.ndarray:
@@ -155,7 +190,9 @@ def _through(arm: str, i: int, turn: str) -> tuple[list[str], str]:
     return _entry(arm, i) + [junction_lane] + _exit(to_arm, i), junction_lane
 
 
-def _route(layout: DemoLayout, m: Manoeuvre, rng: np.random.Generator, cruise: float, cfg: VehicleConfig) -> RouteSpec:
+def _route(
+    layout: DemoLayout, m: Manoeuvre, rng: np.random.Generator, cruise: float, cfg: VehicleConfig
+) -> RouteSpec:
     arm = ARMS[int(rng.integers(4))]
     if m is Manoeuvre.LANE_CHANGE:
         return _lane_change_route(layout, arm, rng, cruise, cfg)
@@ -169,8 +206,9 @@ def _route(layout: DemoLayout, m: Manoeuvre, rng: np.random.Generator, cruise: f
 _WESTBOUND = (("N", 1, "right"), ("E", 1, "straight"), ("S", 0, "left"))
 
 
-def _lane_change_route(layout: DemoLayout, arm: str, rng: np.random.Generator, cruise: float,
-                       cfg: VehicleConfig) -> RouteSpec:
+def _lane_change_route(
+    layout: DemoLayout, arm: str, rng: np.random.Generator, cruise: float, cfg: VehicleConfig
+) -> RouteSpec:
     """A lane change before the junction (most), a merge out of the section's ending lane X_in_2, or
     a change to the right on the westbound section after the junction."""
     length = cruise * rng.uniform(*cfg.lane_change_s)

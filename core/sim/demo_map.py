@@ -67,11 +67,20 @@ def demo_layout(config: DemoMapConfig = DemoMapConfig()) -> DemoLayout:
     h = c.junction_half_size_m
     for arm in ARMS:
         for i in range(2):
-            lanes[f"{arm}_in_{i}"] = _straight(f"{arm}_in_{i}", _arm_point(arm, h + c.arm_length_m, "in", i, c),
-                                               _arm_point(arm, h, "in", i, c), c, c.urban_speed_limit_mps)
-            lanes[f"{arm}_out_{i}"] = _straight(f"{arm}_out_{i}", _arm_point(arm, h, "out", i, c),
-                                                _arm_point(arm, h + c.arm_length_m, "out", i, c), c,
-                                                c.urban_speed_limit_mps)
+            lanes[f"{arm}_in_{i}"] = _straight(
+                f"{arm}_in_{i}",
+                _arm_point(arm, h + c.arm_length_m, "in", i, c),
+                _arm_point(arm, h, "in", i, c),
+                c,
+                c.urban_speed_limit_mps,
+            )
+            lanes[f"{arm}_out_{i}"] = _straight(
+                f"{arm}_out_{i}",
+                _arm_point(arm, h, "out", i, c),
+                _arm_point(arm, h + c.arm_length_m, "out", i, c),
+                c,
+                c.urban_speed_limit_mps,
+            )
     x0, x1 = -(h + c.arm_length_m), -(h + c.arm_length_m + c.section_length_m)
     for i in range(c.section_lanes):
         y = (i + 0.5) * c.lane_width_m
@@ -97,7 +106,9 @@ def _arm_point(arm: str, dist: float, direction: str, i: int, c: DemoMapConfig) 
     return (ux * dist + left_x * off, uy * dist + left_y * off)
 
 
-def _straight(lane_id: str, a: tuple[float, float], b: tuple[float, float], c: DemoMapConfig, limit: float) -> Lane:
+def _straight(
+    lane_id: str, a: tuple[float, float], b: tuple[float, float], c: DemoMapConfig, limit: float
+) -> Lane:
     a_, b_ = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     n = max(2, int(round(np.linalg.norm(b_ - a_) / c.sample_spacing_m)) + 1)
     line = a_ + np.linspace(0.0, 1.0, n)[:, None] * (b_ - a_)
@@ -135,8 +146,12 @@ def _connect_section(lanes: dict[str, Lane], c: DemoMapConfig) -> None:
 def _add_junction_lanes(layout: DemoLayout) -> None:
     c, lanes = layout.config, layout.graph.lanes
     for arm in ARMS:
-        moves = [("straight", 0, OPPOSITE[arm], 0), ("straight", 1, OPPOSITE[arm], 1),
-                 ("left", 0, LEFT_OF[arm], 0), ("right", 1, RIGHT_OF[arm], 1)]
+        moves = [
+            ("straight", 0, OPPOSITE[arm], 0),
+            ("straight", 1, OPPOSITE[arm], 1),
+            ("left", 0, LEFT_OF[arm], 0),
+            ("right", 1, RIGHT_OF[arm], 1),
+        ]
         for turn, i, to_arm, j in moves:
             src, dst = lanes[f"{arm}_in_{i}"], lanes[f"{to_arm}_out_{j}"]
             lane_id = f"J_{arm}{i}_{to_arm}{j}"
@@ -149,8 +164,12 @@ def _add_junction_lanes(layout: DemoLayout) -> None:
             layout.connectors.setdefault((arm, turn), []).append(lane_id)
 
 
-def _connector(src: np.ndarray, dst: np.ndarray, turn: str, n: int = 21) -> np.ndarray:
-    """Cubic Bezier from the end of `src` to the start of `dst`, tangent to both."""
+def _connector(src: np.ndarray, dst: np.ndarray, turn: str, n: int = 61) -> np.ndarray:
+    """Cubic Bezier from the end of `src` to the start of `dst`, tangent to both.
+
+    Dense enough (61 points) that the end segments are within 1 degree of the tangents, so the heading
+    along a route through the junction has no visible kink.
+    """
     p0, p3 = src[-1], dst[0]
     h0 = (src[-1] - src[-2]) / np.linalg.norm(src[-1] - src[-2])
     h3 = (dst[1] - dst[0]) / np.linalg.norm(dst[1] - dst[0])
@@ -190,8 +209,12 @@ def _add_crosswalks(layout: DemoLayout) -> None:
     for arm in ARMS:
         u = np.asarray(_ARM_DIR[arm])
         left = np.array([-u[1], u[0]])
-        corners = [d0 * u - half_road * left, d1 * u - half_road * left,
-                   d1 * u + half_road * left, d0 * u + half_road * left]
+        corners = [
+            d0 * u - half_road * left,
+            d1 * u - half_road * left,
+            d1 * u + half_road * left,
+            d0 * u + half_road * left,
+        ]
         cid = f"C_{arm}"
         layout.graph.crosswalks[cid] = Crosswalk(cid, np.array(corners, dtype=float))
         mid = 0.5 * (d0 + d1) * u

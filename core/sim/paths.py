@@ -39,7 +39,9 @@ class Path:
     def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, 2) and headings (K,) wrapped to (-pi, pi], at arclengths s (clamped)."""
         s = np.clip(s, 0.0, self.s[-1])
-        xy = np.column_stack([np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])])
+        xy = np.column_stack(
+            [np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])]
+        )
         h = np.interp(s, self.s, self.heading)
         return xy, np.arctan2(np.sin(h), np.cos(h))
 
@@ -88,8 +90,9 @@ def route_path(graph: LaneGraph, route: list[str], changes: dict[int, LaneChange
             done_m += _length(before) + _length(blend)
             line, start_s = nxt.centerline, _project_s(nxt.centerline, blend[-1])
         else:
-            raise ConfigError("route step is neither a successor nor a planned lane change",
-                              lane=cur.id, next_lane=nxt.id)
+            raise ConfigError(
+                "route step is neither a successor nor a planned lane change", lane=cur.id, next_lane=nxt.id
+            )
         entries.append((nxt.id, done_m))
     pieces.append(_slice(line, start_s, None))
     return polyline_path(np.concatenate(pieces), entries)

@@ -99,7 +99,9 @@ def rolling_motion(path: Path, cruise_mps: float | np.ndarray, limits: MotionLim
     return Motion(s, v)
 
 
-def stopping_motion(path: Path, cruise_mps: float | np.ndarray, stop_s: float, limits: MotionLimits) -> Motion:
+def stopping_motion(
+    path: Path, cruise_mps: float | np.ndarray, stop_s: float, limits: MotionLimits
+) -> Motion:
     """Drive, come to a standstill at `stop_s`, then go on; a wait can be inserted at the standstill."""
     v_limit = speed_limit_along(path, cruise_mps, limits)
     s1, v1 = integrate(path, v_limit, limits, v0=float(v_limit[0]), stop_at_s=stop_s)

@@ -21,6 +21,9 @@ def app_client(test_home) -> Iterator[TestClient]:
     from storage.settings import get_settings
 
     upgrade_to_head(get_settings().database_url)
+    from workers.celery_app import declare_queues
+
+    declare_queues()
     worker = start_worker(os.environ.copy(), test_home / "api-worker.log")
     try:
         with TestClient(app) as client:

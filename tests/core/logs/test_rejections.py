@@ -176,7 +176,8 @@ def test_too_many_obstacles(tmp_path):
     path = write_raw(tmp_path / "t.mcap", [frames_channel(docs)])
     error = rejected(path, limits=LogLimits(max_obstacles_per_frame=4))
     assert "5 obstacles" in error.message and "max_obstacles_per_frame=4" in error.message
-    assert read_log(path, limits=LogLimits(max_obstacles_per_frame=5)).frames[0].obstacles[4].track_id == "car-4"
+    accepted = read_log(path, limits=LogLimits(max_obstacles_per_frame=5))
+    assert accepted.frames[0].obstacles[4].track_id == "car-4"
 
 
 def test_too_many_frames(tmp_path):
@@ -186,7 +187,8 @@ def test_too_many_frames(tmp_path):
 
 
 def test_message_too_large(tmp_path):
-    path = write_raw(tmp_path / "t.mcap", [frames_channel([frame(0, [obstacle(f"c{i}") for i in range(50)])])])
+    docs = [frame(0, [obstacle(f"c{i}") for i in range(50)])]
+    path = write_raw(tmp_path / "t.mcap", [frames_channel(docs)])
     error = rejected(path, limits=LogLimits(max_message_bytes=1000))
     assert "max_message_bytes=1000" in error.message
 
@@ -230,7 +232,8 @@ def test_bad_obstacle_protobuf(tmp_path, fields, field, needle):
 
 def test_second_metadata_message(tmp_path):
     meta = RawChannel("/metadata", json_messages([{"road_test_id": "a"}, {"road_test_id": "b"}]),
-                      schema_name="fleetcast.log.LogMetadata", schema_data=schema_file("log_metadata.schema.json"))
+                      schema_name="fleetcast.log.LogMetadata",
+                      schema_data=schema_file("log_metadata.schema.json"))
     error = rejected(write_raw(tmp_path / "t.mcap", [frames_channel([frame(0)]), meta]))
     assert "at most one" in error.message and error.where["topic"] == "/metadata"
 

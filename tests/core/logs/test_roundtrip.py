@@ -28,7 +28,9 @@ def test_file_declares_the_encoding_and_schema_the_contract_names(tmp_path, enco
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     channels = {c.topic: c for c in summary.channels.values()}
-    assert set(channels) == {"/perception/obstacles", "/localization/pose", "/planning/trajectory", "/metadata"}
+    assert set(channels) == {
+        "/perception/obstacles", "/localization/pose", "/planning/trajectory", "/metadata"
+    }
     frame_channel = channels["/perception/obstacles"]
     schema = summary.schemas[frame_channel.schema_id]
     assert frame_channel.message_encoding == encoding
@@ -110,7 +112,8 @@ def test_reader_rejects_colliding_topics_as_a_log_problem(tmp_path):
 
 
 def test_empty_polygon_is_no_polygon_and_zero_size_is_allowed(tmp_path):
-    frame = PerceptionFrame(T0_NS, [Obstacle("u", ObstacleType.UNKNOWN, 1, 2, 0, 0, 0, 0.0, 0.0, polygon=None)])
+    unknown = Obstacle("u", ObstacleType.UNKNOWN, 1, 2, 0, 0, 0, 0.0, 0.0, polygon=None)
+    frame = PerceptionFrame(T0_NS, [unknown])
     log = dataclasses.replace(sample_log(1), frames=[frame])
     for encoding in ("json", "protobuf"):
         write_log(tmp_path / f"{encoding}.mcap", log, encoding=encoding)

@@ -78,9 +78,8 @@ def test_json_schema_has_the_protobuf_message_fields_and_types(kind):
 def test_obstacle_type_enums_match_the_domain_type():
     frame = json_schema(MessageKind.FRAME)
     assert frame["definitions"]["Obstacle"]["properties"]["type"]["enum"] == [t.value for t in ObstacleType]
-    enum = message_class(MessageKind.FRAME).DESCRIPTOR.fields_by_name["obstacles"].message_type.fields_by_name[
-        "type"
-    ].enum_type
+    obstacle = message_class(MessageKind.FRAME).DESCRIPTOR.fields_by_name["obstacles"].message_type
+    enum = obstacle.fields_by_name["type"].enum_type
     assert [v.name for v in enum.values] == ["OBSTACLE_TYPE_UNSPECIFIED"] + [
         f"OBSTACLE_TYPE_{t.name}" for t in ObstacleType
     ]
