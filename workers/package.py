@@ -11,8 +11,8 @@ from typing import Any
 from sqlalchemy.exc import IntegrityError
 
 from core import __version__ as code_version
-from core.errors import BundleError
 from core.bundles.archive import canonical_json, sha256_file, write_bundle
+from core.errors import BundleError
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle

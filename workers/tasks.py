@@ -7,7 +7,7 @@ import logging
 
 from celery.exceptions import Ignore, SoftTimeLimitExceeded
 
-from core.errors import FleetcastError, LogRejected
+from core.errors import ConfigError, FleetcastError, LogRejected
 from core.logs.contract import Topics
 from core.logs.reader import log_stats, read_log
 from storage import repositories as repo
@@ -37,7 +37,7 @@ def validate_log(log_id: str) -> None:
             decoded = read_log(path, Topics(**topics))
         stats = log_stats(decoded)
         road_test_id = decoded.metadata.road_test_id
-    except LogRejected as e:
+    except (LogRejected, ConfigError) as e:
         with session_scope() as s:
             row = repo.log_by_id(s, log_id)
             row.status, row.reason = "rejected", str(e)

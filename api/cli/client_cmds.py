@@ -54,7 +54,8 @@ def follow(c: FleetcastClient, job_id: str) -> dict:
     with JobProgressDisplay() as display:
         job = c.follow_job(job_id, display.update)
     colour = {"succeeded": "green", "failed": "red"}.get(job["state"], "yellow")
-    console.print(f"job {job_id}: [{colour}]{job['state']}[/{colour}]" + (f" — {job['reason']}" if job["reason"] else ""))
+    reason = f" — {job['reason']}" if job["reason"] else ""
+    console.print(f"job {job_id}: [{colour}]{job['state']}[/{colour}]{reason}")
     return job
 
 

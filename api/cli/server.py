@@ -69,8 +69,9 @@ def serve(
     token = prepare_service(migrate=migrate)
     url = f"http://{host}:{port}"
     console.print(f"[bold green]Fleetcast[/bold green] serving at {url}  (docs: {url}/docs)")
+    where = settings.storage_dir if settings.storage_backend == "local" else settings.s3_bucket
     console.print(f"database {settings.database_url}  broker {settings.broker_url}  "
-                  f"storage {settings.storage_backend}:{settings.storage_dir if settings.storage_backend == 'local' else settings.s3_bucket}")
+                  f"storage {settings.storage_backend}:{where}")
     if token:
         console.print(f"[bold yellow]Admin API key (shown once, also in {settings.bootstrap_admin_key_file}):"
                       f"[/bold yellow] {token}")

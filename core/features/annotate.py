@@ -37,7 +37,8 @@ def annotate_tracks(
 ) -> FeatureTable:
     """Future positions at `step_s` up to `horizon_s`, with a validity mask, for every track sample.
 
-    Columns: future_xy (N, T, 2) float64 in the map frame (float32 would cost centimetres far from the origin), future_valid (N, T) bool, type (N,) int8.
+    Columns: future_xy (N, T, 2) float64 in the map frame (float32 loses precision far from the origin),
+    future_valid (N, T) bool, type (N,) int8.
     """
     offsets = np.arange(1, config.steps + 1) * config.step_s
     ids, stamps, futures, valids, types = [], [], [], [], []

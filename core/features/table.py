@@ -27,7 +27,7 @@ class FeatureTable:
                 raise FleetcastError("feature column length differs from the key count", column=name)
 
     def keys(self) -> list[tuple[str, str, int]]:
-        return [(self.road_test_id, str(o), int(t)) for o, t in zip(self.obstacle_ids, self.timestamps_ns)]
+        return [(self.road_test_id, str(o), int(t)) for o, t in zip(self.obstacle_ids, self.timestamps_ns, strict=True)]
 
     def take(self, index: np.ndarray) -> FeatureTable:
         return FeatureTable(
@@ -39,10 +39,11 @@ class FeatureTable:
 
     def align_to(self, other: FeatureTable) -> np.ndarray:
         """Row index into self for each key of `other`; raises if a key is missing."""
-        lookup = {(str(o), int(t)): i for i, (o, t) in enumerate(zip(self.obstacle_ids, self.timestamps_ns))}
+        pairs = zip(self.obstacle_ids, self.timestamps_ns, strict=True)
+        lookup = {(str(o), int(t)): i for i, (o, t) in enumerate(pairs)}
         try:
             return np.array(
-                [lookup[(str(o), int(t))] for o, t in zip(other.obstacle_ids, other.timestamps_ns)],
+                [lookup[(str(o), int(t))] for o, t in zip(other.obstacle_ids, other.timestamps_ns, strict=True)],
                 dtype=np.int64,
             )
         except KeyError as e:

@@ -94,9 +94,9 @@ def test_versions_increase_and_stages_reuse_finished_work(app_client, keys, alph
 
 
 def test_failed_stage_names_itself_and_retry_resumes_there(app_client, keys, alpha_logs, test_home):
+    from storage import repositories as repo
     from storage.blobs import get_blob_store
     from storage.db import session_scope
-    from storage import repositories as repo
 
     with session_scope() as s:
         row = repo.log_by_id(s, alpha_logs[0])

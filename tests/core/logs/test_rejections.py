@@ -249,3 +249,14 @@ def test_bad_pose_is_located_on_the_pose_topic(tmp_path):
 
 def test_obstacle_channel_without_messages(tmp_path):
     assert "has no messages" in rejected(write_raw(tmp_path / "t.mcap", [frames_channel([])])).message
+
+
+def test_record_larger_than_the_record_limit(good_log):
+    error = rejected(good_log, limits=LogLimits(max_record_bytes=100))
+    assert "max_record_bytes=100" in error.message
+
+
+def test_boolean_is_not_a_number(tmp_path):
+    docs = [frame(0, [obstacle(heading=True)])]
+    error = rejected(write_raw(tmp_path / "t.mcap", [frames_channel(docs)]))
+    assert error.where["field"] == "obstacles[0].heading"

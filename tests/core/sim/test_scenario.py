@@ -53,11 +53,30 @@ def _net_heading_change(d) -> float:
     return float(np.median(h[-5:]) - np.median(h[:5]))
 
 
-def _lateral_shift(d) -> float:
-    """Displacement across the initial heading, for vehicles that end up heading the same way."""
-    h0 = float(np.median(d["h"][:5]))
-    n = np.array([-np.sin(h0), np.cos(h0)])
-    return float((np.median(d["xy"][-5:], axis=0) - np.median(d["xy"][:5], axis=0)) @ n)
+def _straight_runs(d, min_steps: int = 30):
+    """(lateral coordinate, frame indices) of stretches driven along a map axis, lane changes included
+    (their heading stays within ~8 degrees of the lane; every lane outside
+    the junction is axis-aligned, so the lateral coordinate is x or y)."""
+    h = d["h"]
+    along_x = np.abs(np.sin(h)) < np.sin(np.radians(15))
+    along_y = np.abs(np.cos(h)) < np.sin(np.radians(15))
+    axis = np.where(along_x, 0, np.where(along_y, 1, -1))
+    # Runs of constant axis and driving direction.
+    key = axis * 4 + np.sign(np.round(np.cos(h) + np.sin(h), 3)).astype(int)
+    bounds = np.flatnonzero(np.diff(key)) + 1
+    for run in np.split(np.arange(len(h)), bounds):
+        if len(run) >= min_steps and axis[run[0]] >= 0:
+            yield d["xy"][run, 1 - axis[run[0]]], run
+
+
+def _lane_changes(d):
+    """Lateral coordinate series of straight stretches whose lateral position shifts by ~a lane."""
+    out = []
+    for lat, run in _straight_runs(d):
+        shift = float(np.median(lat[-10:]) - np.median(lat[:10]))
+        if abs(abs(shift) - 3.5) < 0.4:
+            out.append(lat - np.median(lat[:10]))
+    return out
 
 
 def test_log_has_frames_at_10_hz_with_metadata(log):
@@ -69,28 +88,31 @@ def test_log_has_frames_at_10_hz_with_metadata(log):
 
 
 def test_vehicles_turn_left_turn_right_and_change_lanes(tracks):
-    changes = {t: _net_heading_change(d) for t, d in _vehicles(tracks).items()}
+    vehicles = _vehicles(tracks)
+    changes = {t: _net_heading_change(d) for t, d in vehicles.items()}
     lefts = [t for t, c in changes.items() if abs(c - np.pi / 2) < np.radians(10)]
     rights = [t for t, c in changes.items() if abs(c + np.pi / 2) < np.radians(10)]
     straight = [t for t, c in changes.items() if abs(c) < np.radians(3)]
-    shifts = {t: abs(_lateral_shift(tracks[t])) for t in straight}
-    lane_changers = [t for t, s in shifts.items() if abs(s - 3.5) < 0.4]
-    keeping_lane = [t for t, s in shifts.items() if s < 0.3]
+    lane_changers = [t for t, d in vehicles.items() if _lane_changes(d)]
+    keeping_lane = [t for t in straight if t not in lane_changers]
     assert lefts and rights and lane_changers and keeping_lane, (lefts, rights, lane_changers, keeping_lane)
+    # Nobody drifts: outside lane changes a straight stretch stays within a few cm of its lane.
+    for t in keeping_lane:
+        for lat, _ in _straight_runs(vehicles[t]):
+            assert np.ptp(lat) < 0.3, t
 
 
 def test_lane_changes_take_three_to_five_seconds(tracks):
     durations = []
     for d in _vehicles(tracks).values():
-        if abs(_net_heading_change(d)) > np.radians(3) or abs(abs(_lateral_shift(d)) - 3.5) > 0.4:
-            continue
-        h0 = float(np.median(d["h"][:5]))
-        n = np.array([-np.sin(h0), np.cos(h0)])
-        lat = np.abs((d["xy"] - d["xy"][:5].mean(axis=0)) @ n)
-        # From 5% to 95% of the shift: a quintic spends ~80% of its duration between those levels.
-        moving = np.flatnonzero((lat > 0.05 * 3.5) & (lat < 0.95 * 3.5))
-        durations.append((moving[-1] - moving[0]) * 0.1 / 0.8)
-    assert durations and all(2.7 < t < 5.5 for t in durations), durations
+        for lat in _lane_changes(d):
+            lat = lat * np.sign(np.median(lat[-10:]))
+            shift = np.median(lat[-10:])
+            # First crossings of 10% and 90% of the shift; a quintic takes 50.7% of its time between them.
+            i10 = np.argmax(lat > 0.1 * shift)
+            i90 = np.argmax(lat > 0.9 * shift)
+            durations.append((i90 - i10) * 0.1 / 0.507)
+    assert durations and all(2.6 < t < 5.4 for t in durations), durations
 
 
 def test_pedestrians_cross_a_crosswalk_at_walking_speed(tracks):
