@@ -37,7 +37,10 @@ def import_commonroad(
     from core.importers.commonroad_scenarios import import_commonroad as run
 
     for area in run(sorted(files), out, encoding=encoding):
-        typer.echo(f"{area}")
+        separate = [g for g in area.overlap_groups if len(g) == 1]
+        typer.echo(f"{area.map_id}: map {area.map_path}, {len(area.scenarios)} logs in {area.directory / 'logs'}")
+        typer.echo(f"  {len(area.overlap_groups)} overlap groups ({len(separate)} scenarios share no vehicle with "
+                   f"another); hold out whole groups: {area.overlap_groups_path}")
 
 
 if __name__ == "__main__":

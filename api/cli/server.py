@@ -73,8 +73,8 @@ def serve(
     console.print(f"database {settings.database_url}  broker {settings.broker_url}  "
                   f"storage {settings.storage_backend}:{where}")
     if token:
-        console.print(f"[bold yellow]Admin API key (shown once, also in {settings.bootstrap_admin_key_file}):"
-                      f"[/bold yellow] {token}")
+        console.print(f"[bold yellow]Admin API key (shown once, also in {settings.bootstrap_admin_key_file}):")
+        print(token, flush=True)  # plain print: a terminal-width wrap must never split the key
     proc = None
     if worker:
         proc = subprocess.Popen(worker_command("cpu,gpu", concurrency, "warning"), env=os.environ.copy())

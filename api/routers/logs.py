@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
+from sqlalchemy.exc import IntegrityError
 
 from api.deps import PrincipalDep, SessionDep, SettingsDep, visible_area
 from api.errors import ApiError, not_found
@@ -56,7 +57,13 @@ async def upload_log(
     row = DriveLogRecord(area_id=row_area.id, sha256=sha, size_bytes=size, filename=filename, blob_key=key,
                          status="received", topics=topics)
     session.add(row)
-    session.commit()  # enqueue only after the row is visible to the worker
+    try:
+        session.commit()  # enqueue only after the row is visible to the worker
+    except IntegrityError:
+        # The same file finished uploading concurrently; both callers get that one log.
+        session.rollback()
+        response.status_code = 200
+        return repo.log_by_sha(session, row_area.id, sha)
     enqueue_log_validation(row.id)
     return row
 

@@ -20,7 +20,7 @@ STAGES = ("validate", "annotate", "extract", "train", "tune", "evaluate", "packa
 @dataclass(frozen=True, slots=True)
 class TuneConfig:
     # Candidate KF process-noise densities (m²/s³); the best on held-in logs wins.
-    kalman_process_noise_grid: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+    kalman_process_noise_grid: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0)
     max_windows: int = 20000
     horizon_s: float = 3.0
     seed: int = 0

@@ -43,6 +43,19 @@ def _nan_log(path):
     return raw_json_log(path, frames)
 
 
+def _garbage_schema_log(path):
+    from mcap.writer import Writer
+
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema("fleetcast.log.PerceptionFrame", "protobuf", b"\xff\x00 not a FileDescriptorSet")
+        cid = w.register_channel("/perception/obstacles", "protobuf", sid)
+        w.add_message(cid, log_time=1, publish_time=1, data=b"\x08\x01")
+        w.finish()
+    return path
+
+
 def _rejected(client, key, data):
     r = _upload(client, key, data)
     assert r.status_code == 201, r.text
@@ -56,6 +69,7 @@ def test_bad_logs_are_rejected_with_a_reason_and_change_nothing_else(app_client,
         "truncated": (good[: len(good) // 2], "truncated"),
         "not mcap": (b"PK\x03\x04 this is a zip file, not a drive log" * 10, "not an MCAP"),
         "nan": (_nan_log(tmp_path / "nan.mcap").read_bytes(), "nan"),
+        "undecodable schema": (_garbage_schema_log(tmp_path / "schema.mcap").read_bytes(), "schema"),
     }
     for name, (data, needle) in cases.items():
         bad = _rejected(app_client, keys["uploader"], data)
