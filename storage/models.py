@@ -75,6 +75,9 @@ class Job(Base):
     state: Mapped[str] = mapped_column(String(16), default="queued", index=True)
     spec: Mapped[dict[str, Any]] = mapped_column(JSON)  # logs split, stages, models, config
     reason: Mapped[str | None] = mapped_column(Text, default=None)
+    # Each (re)start enqueues a new chain under a new run number; messages of an older chain that are
+    # still in the broker see a different number and do nothing.
+    run: Mapped[int] = mapped_column(Integer, default=1)
     bundle_id: Mapped[str | None] = mapped_column(String(32), default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(default=None)

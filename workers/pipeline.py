@@ -12,10 +12,11 @@ def stage_queue(stage: str, settings: Settings) -> str:
     return settings.train_queue if stage == "train" else "cpu"
 
 
-def enqueue_job(job_id: str, stages: list[str], settings: Settings) -> None:
-    """Enqueue the given stages in order; call only after the job's rows are committed."""
+def enqueue_job(job_id: str, run: int, stages: list[str], settings: Settings) -> None:
+    """Enqueue the given stages in order under run number `run`; call only after the job's rows are
+    committed."""
     sigs = [
-        run_stage.si(job_id, name, i == len(stages) - 1).set(queue=stage_queue(name, settings))
+        run_stage.si(job_id, name, run, i == len(stages) - 1).set(queue=stage_queue(name, settings))
         for i, name in enumerate(stages)
     ]
     chain(*sigs).apply_async()

@@ -57,12 +57,12 @@ def _fail(job_id: str, stage: str, state: str, reason: str) -> None:
 
 
 @celery_app.task(name="fleetcast.run_stage", acks_late=True, reject_on_worker_lost=True)
-def run_stage(job_id: str, stage: str, last: bool = False) -> None:
+def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
     """Run one pipeline stage of a job. A chain of these is the job; `Ignore` stops the chain."""
     with session_scope() as s:
-        state = repo.job_state(s, job_id)
+        job = repo.job_by_id(s, job_id)
         current = repo.stage(s, job_id, stage)
-        if state in (None, "cancelled", "failed", "succeeded") or current is None:
+        if job is None or current is None or job.run != run or job.state in ("cancelled", "failed", "succeeded"):
             raise Ignore()
         if current.state == "succeeded":
             return  # redelivered after it finished: the chain goes on to the next stage

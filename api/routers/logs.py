@@ -73,11 +73,13 @@ def list_logs(
     area: str, session: SessionDep, principal: PrincipalDep,
     status: Annotated[str | None, Query(pattern="^(received|validating|valid|rejected)$")] = None,
 ) -> list[DriveLogRecord]:
+    principal.require("admin", "uploader")
     return repo.list_logs(session, visible_area(session, principal, area).id, status)
 
 
 @router.get("/{log_id}", response_model=LogPublic)
 def get_log(area: str, log_id: str, session: SessionDep, principal: PrincipalDep) -> DriveLogRecord:
+    principal.require("admin", "uploader")
     row_area = visible_area(session, principal, area)
     row = repo.log_by_id(session, log_id)
     if row is None or row.area_id != row_area.id:

@@ -59,11 +59,13 @@ async def upload_map(
 
 @router.get("", response_model=list[MapVersionPublic])
 def list_maps(area: str, session: SessionDep, principal: PrincipalDep) -> list[MapVersion]:
+    principal.require("admin", "uploader")
     return repo.map_versions(session, visible_area(session, principal, area).id)
 
 
 @router.get("/{version}", response_model=MapVersionPublic)
 def get_map(area: str, version: int, session: SessionDep, principal: PrincipalDep) -> MapVersion:
+    principal.require("admin", "uploader")
     row = repo.map_version(session, visible_area(session, principal, area).id, version)
     if row is None:
         raise not_found("map version", str(version))
@@ -74,6 +76,7 @@ def get_map(area: str, version: int, session: SessionDep, principal: PrincipalDe
             responses={200: {"content": {"application/json": {}}}})
 def get_lane_graph(area: str, version: int, session: SessionDep, principal: PrincipalDep) -> Response:
     """The map version as a Fleetcast JSON lane graph (normalised from whatever was uploaded)."""
+    principal.require("admin", "uploader")
     row = repo.map_version(session, visible_area(session, principal, area).id, version)
     if row is None:
         raise not_found("map version", str(version))

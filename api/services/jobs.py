@@ -54,14 +54,14 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     cfg = job_config(body.models, body.config)
     train_ids, eval_ids = _split(session, area, body)
     latest_map = repo.latest_map(session, area.id)
-    job = Job(area_id=area.id, state="queued", spec={
+    job = Job(area_id=area.id, state="queued", run=1, spec={
         "train_log_ids": train_ids, "eval_log_ids": eval_ids, "stages": stages, "config": cfg.as_dict(),
         "map_version_id": latest_map.id if latest_map else None,
     })
     job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
     session.add(job)
     session.commit()
-    enqueue_job(job.id, stages, settings)
+    enqueue_job(job.id, job.run, stages, settings)
     return job
 
 
@@ -84,8 +84,9 @@ def retry_job(session: Session, settings: Settings, job: Job) -> Job:
     for st in remaining:
         st.state, st.reason, st.progress, st.finished_at = "queued", None, 0.0, None
     job.state, job.reason, job.finished_at = "queued", None, None
+    job.run += 1
     session.commit()
-    enqueue_job(job.id, [st.name for st in remaining], settings)
+    enqueue_job(job.id, job.run, [st.name for st in remaining], settings)
     session.refresh(job)
     return job
 

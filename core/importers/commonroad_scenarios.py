@@ -107,9 +107,7 @@ def import_commonroad(
     return [_write_area(plan, Path(out_dir), encoding, topics) for plan in plans]
 
 
-def scenario_to_log(
-    scenario: CrScenario, offset_m: tuple[float, float], area: str, vehicle_id: str
-) -> DriveLog:
+def scenario_to_log(scenario: CrScenario, offset_m: tuple[float, float], area: str, vehicle_id: str) -> DriveLog:
     """One frame per time step from the first to the last state of any obstacle, obstacles by track id."""
     if not scenario.obstacles:
         raise ImportDataError("scenario has no dynamic obstacles", file=str(scenario.source))
@@ -159,13 +157,8 @@ def _plan_area(
         map_json = dump_lane_graph_json(graph)
     except MapImportError as exc:
         raise ImportDataError(f"lane graph: {exc.message}", file=str(ref.source), **exc.where) from exc
-    translations = [
-        solve_translation(ref.lanelet_points, s.lanelet_points, source=s.source) for s in scenarios
-    ]
-    logs = [
-        scenario_to_log(s, t.offset_m, map_id, vehicle_id)
-        for s, t in zip(scenarios, translations, strict=True)
-    ]
+    translations = [solve_translation(ref.lanelet_points, s.lanelet_points, source=s.source) for s in scenarios]
+    logs = [scenario_to_log(s, t.offset_m, map_id, vehicle_id) for s, t in zip(scenarios, translations, strict=True)]
     for s, log in zip(scenarios, logs, strict=True):
         # The writer validates too, but only once writing has begun; bad input must fail before that.
         validate_log(log, topics, file=str(s.source))
@@ -238,9 +231,7 @@ def _write_area(plan: _AreaPlan, out_dir: Path, encoding: str, topics: Topics) -
         (stage / "logs").mkdir()
         (stage / "map.json").write_bytes(plan.map_json)
         (stage / "alignment.json").write_text(json.dumps(alignment, indent=1) + "\n", encoding="utf-8")
-        (stage / "overlap_groups.json").write_text(
-            json.dumps(plan.overlap_doc, indent=1) + "\n", encoding="utf-8"
-        )
+        (stage / "overlap_groups.json").write_text(json.dumps(plan.overlap_doc, indent=1) + "\n", encoding="utf-8")
         for s, log in zip(plan.scenarios, plan.logs, strict=True):
             write_log(stage / "logs" / f"{s.benchmark_id}.mcap", log, encoding=encoding, topics=topics)
     scenarios = [

@@ -1,8 +1,8 @@
 """Read the parts of a CommonRoad 2020a scenario that become a drive log: lanelet bounds (for alignment)
 and dynamic obstacles with their states. The lane graph itself is parsed by core.maps.commonroad.
 
-Streams the XML with iterparse and clears each finished top-level element, so memory stays bounded by
-one lanelet or one obstacle even where a scenario file is large.
+iterparse clears each finished top-level element, so the element tree never holds more than one
+lanelet or obstacle; the decompressed text is held whole, capped in size by core.maps.xml_input.
 """
 
 from __future__ import annotations
@@ -120,9 +120,7 @@ def _parse(path: Path, data: bytes, raw: bytes) -> CrScenario:
             # Top-level elements are done with; dropping them keeps memory flat on long files.
             root.clear()
     if not _BENCHMARK_ID.fullmatch(benchmark_id):
-        raise ImportDataError(
-            "missing or unsafe benchmarkID on <commonRoad>", file=str(path), value=benchmark_id
-        )
+        raise ImportDataError("missing or unsafe benchmarkID on <commonRoad>", file=str(path), value=benchmark_id)
     map_id_of(benchmark_id, path)
     if time_step_s <= 0:
         raise ImportDataError("timeStepSize must be positive", file=str(path), value=time_step_s)

@@ -57,6 +57,7 @@ class EgoConfig:
     length_m: float = 4.9
     width_m: float = 1.9
     plan_horizon_s: float = 8.0
+    margin_m: float = 0.6
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,9 +87,7 @@ def manoeuvre_sequence(rng: np.random.Generator, n: int) -> list[Manoeuvre]:
     return out[:n]
 
 
-def plan_vehicle(
-    layout: DemoLayout, manoeuvre: Manoeuvre, rng: np.random.Generator, cfg: VehicleConfig
-) -> VehiclePlan:
+def plan_vehicle(layout: DemoLayout, manoeuvre: Manoeuvre, rng: np.random.Generator, cfg: VehicleConfig) -> VehiclePlan:
     truck = rng.random() < cfg.truck_share
     length = rng.uniform(*(cfg.truck_length_m if truck else cfg.car_length_m))
     width = rng.uniform(*(cfg.truck_width_m if truck else cfg.car_width_m))
@@ -99,17 +98,13 @@ def plan_vehicle(
     rolling = rolling_motion(path, speed, cfg.limits)
     # The vehicle's centre stops half a length before the stop line, so its front does not reach the
     # crosswalk in front of the junction.
-    stop_s = path.entry_s(route.junction_lane) - (
-        layout.stop_distance_m() - layout.config.junction_half_size_m
-    )
+    stop_s = path.entry_s(route.junction_lane) - (layout.stop_distance_m() - layout.config.junction_half_size_m)
     stop_s -= 0.5 * length
     stopping = stopping_motion(path, speed, stop_s, cfg.limits) if stop_s > 20.0 else None
     return VehiclePlan(route, path, float(length), float(width), rolling, stopping)
 
 
-def vehicle_track(
-    track_id: str, plan: VehiclePlan, motion: Motion, start_step: int, margin_m: float
-) -> Track:
+def vehicle_track(track_id: str, plan: VehiclePlan, motion: Motion, start_step: int, margin_m: float) -> Track:
     xy, heading = plan.path.at(motion.s)
     return Track(
         track_id,
@@ -143,7 +138,7 @@ def ego_track(
     cfg: EgoConfig,
     limits: MotionLimits,
     junction_speed_mps: float,
-) -> tuple[Track, Manoeuvre]:
+) -> Track:
     """The ego from step 0, extended (standing at the route end if need be) past the log by the plan
     horizon, so that every frame can publish a full plan."""
     arm, lane, turn = _EGO_ROUTES[int(rng.integers(len(_EGO_ROUTES)))]
@@ -157,9 +152,7 @@ def ego_track(
     s = np.concatenate([motion.s, np.full(max(0, n - len(motion.s)), motion.s[-1])])[:n]
     v = np.concatenate([motion.v, np.zeros(max(0, n - len(motion.v)))])[:n]
     xy, heading = path.at(s)
-    return Track("ego", ObstacleType.VEHICLE, cfg.length_m, cfg.width_m, 0, xy, heading, v, 0.6), Manoeuvre(
-        turn
-    )
+    return Track("ego", ObstacleType.VEHICLE, cfg.length_m, cfg.width_m, 0, xy, heading, v, cfg.margin_m)
 
 
 def _speed_caps(layout: DemoLayout, path: Path, cruise: float, junction_speed: float) -> np.ndarray:
@@ -190,9 +183,7 @@ def _through(arm: str, i: int, turn: str) -> tuple[list[str], str]:
     return _entry(arm, i) + [junction_lane] + _exit(to_arm, i), junction_lane
 
 
-def _route(
-    layout: DemoLayout, m: Manoeuvre, rng: np.random.Generator, cruise: float, cfg: VehicleConfig
-) -> RouteSpec:
+def _route(layout: DemoLayout, m: Manoeuvre, rng: np.random.Generator, cruise: float, cfg: VehicleConfig) -> RouteSpec:
     arm = ARMS[int(rng.integers(4))]
     if m is Manoeuvre.LANE_CHANGE:
         return _lane_change_route(layout, arm, rng, cruise, cfg)

@@ -106,9 +106,7 @@ def _arm_point(arm: str, dist: float, direction: str, i: int, c: DemoMapConfig) 
     return (ux * dist + left_x * off, uy * dist + left_y * off)
 
 
-def _straight(
-    lane_id: str, a: tuple[float, float], b: tuple[float, float], c: DemoMapConfig, limit: float
-) -> Lane:
+def _straight(lane_id: str, a: tuple[float, float], b: tuple[float, float], c: DemoMapConfig, limit: float) -> Lane:
     a_, b_ = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     n = max(2, int(round(np.linalg.norm(b_ - a_) / c.sample_spacing_m)) + 1)
     line = a_ + np.linspace(0.0, 1.0, n)[:, None] * (b_ - a_)

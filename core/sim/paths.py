@@ -39,9 +39,7 @@ class Path:
     def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, 2) and headings (K,) wrapped to (-pi, pi], at arclengths s (clamped)."""
         s = np.clip(s, 0.0, self.s[-1])
-        xy = np.column_stack(
-            [np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])]
-        )
+        xy = np.column_stack([np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])])
         h = np.interp(s, self.s, self.heading)
         return xy, np.arctan2(np.sin(h), np.cos(h))
 

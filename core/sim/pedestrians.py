@@ -65,9 +65,7 @@ def plan_pedestrian(layout: DemoLayout, rng: np.random.Generator, cfg: Pedestria
     )
 
 
-def pedestrian_track(
-    track_id: str, plan: PedestrianPlan, wait_s: float, start_step: int, margin_m: float
-) -> Track:
+def pedestrian_track(track_id: str, plan: PedestrianPlan, wait_s: float, start_step: int, margin_m: float) -> Track:
     motion = plan.motion.with_wait(wait_s)
     lateral = plan.lateral
     if motion is not plan.motion:

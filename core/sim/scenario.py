@@ -93,11 +93,9 @@ def simulate(
     rng = np.random.default_rng(seed)
     layout = demo_layout()
     n_steps = int(round(duration_s / DT_S))
-    ego, _ = ego_track(
-        layout, rng, duration_s, config.ego, config.vehicles.limits, config.vehicles.junction_speed_mps
-    )
+    ego = ego_track(layout, rng, duration_s, config.ego, config.vehicles.limits, config.vehicles.junction_speed_mps)
     placed = _place_vehicles(layout, rng, duration_s, n_vehicles, [ego], config)
-    placed = _place_pedestrians(layout, rng, duration_s, n_pedestrians, placed, config)
+    placed = _place_pedestrians(layout, rng, duration_s, n_pedestrians, placed, config, first_id=100 + n_vehicles)
     others = [t for t in placed if t is not ego]
     t0_ns = BASE_EPOCH_NS + (seed % 3650) * _DAY_NS
     frames = _perceive(others, ego, n_steps, t0_ns, rng, config)
@@ -106,9 +104,7 @@ def simulate(
     return DriveLog(frames=frames, metadata=meta, ego_poses=poses, plans=plans)
 
 
-def _entry_times(
-    rng: np.random.Generator, n: int, window: tuple[float, float], duration_s: float
-) -> np.ndarray:
+def _entry_times(rng: np.random.Generator, n: int, window: tuple[float, float], duration_s: float) -> np.ndarray:
     lo, hi = window[0], duration_s + window[1]
     hi = max(hi, lo + 1.0)
     # Stratified: one draw per equal slice keeps entries spread out, which keeps the junction usable.
@@ -126,6 +122,7 @@ def _place_vehicles(
 ) -> list[Track]:
     placed = list(placed)
     manoeuvres = manoeuvre_sequence(rng, n)
+    # Track ids are plain numbers, as perception stacks number tracks; they say nothing about the type.
     for k, (m, t_entry) in enumerate(
         zip(manoeuvres, _entry_times(rng, n, cfg.vehicle_entry_s, duration_s), strict=True)
     ):
@@ -134,9 +131,7 @@ def _place_vehicles(
             plan = plan_vehicle(layout, m, rng, cfg.vehicles)
             start = int(round((t_entry + attempt * cfg.retry_delay_s) / DT_S))
             for wait in cfg.stop_waits_s:
-                motion = (
-                    plan.rolling if wait == 0.0 or plan.stopping is None else plan.stopping.with_wait(wait)
-                )
+                motion = plan.rolling if wait == 0.0 or plan.stopping is None else plan.stopping.with_wait(wait)
                 candidate = vehicle_track(str(100 + k), plan, motion, start, cfg.vehicles.margin_m)
                 if not any(tracks_overlap(candidate, other) for other in placed):
                     track = candidate
@@ -158,6 +153,7 @@ def _place_pedestrians(
     n: int,
     placed: list[Track],
     cfg: ScenarioConfig,
+    first_id: int,
 ) -> list[Track]:
     vehicles = list(placed)  # pedestrians give way to vehicles and walk past each other
     out = list(placed)
@@ -167,7 +163,7 @@ def _place_pedestrians(
             plan = plan_pedestrian(layout, rng, cfg.pedestrians)
             start = int(round((t_entry + attempt * cfg.retry_delay_s) / DT_S))
             for wait in cfg.curb_waits_s:
-                candidate = pedestrian_track(str(500 + k), plan, wait, start, cfg.pedestrians.margin_m)
+                candidate = pedestrian_track(str(first_id + k), plan, wait, start, cfg.pedestrians.margin_m)
                 if not any(tracks_overlap(candidate, v) for v in vehicles):
                     track = candidate
                     break
@@ -226,8 +222,7 @@ def _ego_messages(
     h = ego.heading[:n_steps] + rng.normal(0.0, nz.ego_heading_rad, n_steps)
     h = np.round(np.arctan2(np.sin(h), np.cos(h)), 4)
     vel = np.round(
-        ego.speed[:n_steps, None]
-        * np.column_stack([np.cos(ego.heading[:n_steps]), np.sin(ego.heading[:n_steps])]),
+        ego.speed[:n_steps, None] * np.column_stack([np.cos(ego.heading[:n_steps]), np.sin(ego.heading[:n_steps])]),
         3,
     )
     poses = [

@@ -25,6 +25,10 @@ def test_roles(app_client, keys, areas):
     assert r.status_code == 403
     r = app_client.post("/v1/areas/alpha/jobs", headers=auth(keys["vehicle"]), json={})
     assert r.status_code == 403
+    # A vehicle reads bundles and reports only: not logs, maps or jobs.
+    for path in ("/v1/areas/alpha/logs", "/v1/areas/alpha/maps", "/v1/areas/alpha/jobs"):
+        assert app_client.get(path, headers=auth(keys["vehicle"])).status_code == 403, path
+    assert app_client.get("/v1/areas/alpha/bundles", headers=auth(keys["vehicle"])).status_code == 200
 
 
 def test_revoked_key_is_refused(app_client, keys, areas):

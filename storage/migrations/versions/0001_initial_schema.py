@@ -2,7 +2,7 @@
 
 Revision ID: 0001
 Revises:
-Create Date: 2026-12-12 08:22:46.653316
+Create Date: 2026-12-12 08:40:29.942558
 """
 
 import sqlalchemy as sa
@@ -69,6 +69,7 @@ def upgrade() -> None:
     sa.Column('state', sa.String(length=16), nullable=False),
     sa.Column('spec', sa.JSON(), nullable=False),
     sa.Column('reason', sa.Text(), nullable=True),
+    sa.Column('run', sa.Integer(), nullable=False),
     sa.Column('bundle_id', sa.String(length=32), nullable=True),
     sa.Column('created_at', sa.DateTime(timezone=True), nullable=False),
     sa.Column('started_at', sa.DateTime(timezone=True), nullable=True),

@@ -21,8 +21,13 @@ SHIFT = (5.25, -3.5)  # how much scenario _2 is translated against _1
 
 def _two_scenarios(tmp: Path) -> list[Path]:
     car = straight_obstacle("7", 5.0, 0.0, 10.0, range(0, 30))
-    ped = Obs("8", type="pedestrian", length=0.5, width=0.6,
-              states=[(3 + k, 20.0, -5.0 + 0.13 * k, math.pi / 2, 1.3) for k in range(20)])
+    ped = Obs(
+        "8",
+        type="pedestrian",
+        length=0.5,
+        width=0.6,
+        states=[(3 + k, 20.0, -5.0 + 0.13 * k, math.pi / 2, 1.3) for k in range(20)],
+    )
     bike = Obs("9", type="bicycle", states=[(0, 1.0, 1.0, 0.3, 4.0), (1, 1.38, 1.12, 0.3, 4.0)])
     truck = Obs("10", type="truck", length=9.0, width=2.5, states=[(5, 60.0, 0.0, 0.0, 0.0)])
     odd = Obs("11", type="constructionZone", states=[(0, 70.0, 3.0, 0.0, 0.0)])
@@ -55,7 +60,10 @@ def test_one_area_with_the_first_scenario_as_reference(imported):
     np.testing.assert_allclose(area.scenarios[1].offset_m, (-SHIFT[0], -SHIFT[1]), atol=1e-9)
     assert area.scenarios[1].residual_std_m < 1e-6
     assert sorted(p.name for p in (out / "ZAM_Test-1").iterdir()) == [
-        "alignment.json", "logs", "map.json", "overlap_groups.json",
+        "alignment.json",
+        "logs",
+        "map.json",
+        "overlap_groups.json",
     ]
     graph = parse_lane_graph_json(area.map_path.read_bytes())
     assert sorted(graph.lanes) == ["10", "11"]
@@ -70,12 +78,16 @@ def test_obstacles_become_tracks_in_the_area_frame(imported):
     assert first.ego_poses == [] and first.plans == []
     assert [f.timestamp_ns for f in first.frames] == [k * 100_000_000 for k in range(30)]
     types = {o.track_id: o.type for f in first.frames for o in f.obstacles}
-    assert types == {"7": ObstacleType.VEHICLE, "8": ObstacleType.PEDESTRIAN, "9": ObstacleType.BICYCLE,
-                     "10": ObstacleType.VEHICLE, "11": ObstacleType.UNKNOWN}
+    assert types == {
+        "7": ObstacleType.VEHICLE,
+        "8": ObstacleType.PEDESTRIAN,
+        "9": ObstacleType.BICYCLE,
+        "10": ObstacleType.VEHICLE,
+        "11": ObstacleType.UNKNOWN,
+    }
     ped = [o for f in first.frames for o in f.obstacles if o.track_id == "8"]
     assert len(ped) == 20
-    assert [k for k, f in enumerate(first.frames) if any(o.track_id == "8" for o in f.obstacles)] == list(
-        range(3, 23))
+    assert [k for k, f in enumerate(first.frames) if any(o.track_id == "8" for o in f.obstacles)] == list(range(3, 23))
     p = ped[0]
     assert (p.x, p.y, p.length, p.width) == pytest.approx((20.0, -5.0, 0.5, 0.6))
     assert (p.vx, p.vy) == pytest.approx((0.0, 1.3), abs=1e-12)
@@ -156,14 +168,14 @@ def test_one_bad_area_stops_the_import_before_anything_is_written(tmp_path: Path
         (lambda x: x.replace(b'benchmarkID="ZAM_Test-1_1_T-1"', b'benchmarkID="ZAMTest"'), "benchmark id"),
         (lambda x: x.replace(b"<exact>2</exact></time>", b"<exact>1.5</exact></time>"), "integer step"),
         (lambda x: x.replace(b"<velocity><exact>5.0", b"<velocity><exact>fast"), "not a number"),
-        (lambda x: x.replace(b"<rectangle><length>4.5</length><width>1.8</width></rectangle>", b"<polygon/>"),
-         "shape"),
+        (lambda x: x.replace(b"<rectangle><length>4.5</length><width>1.8</width></rectangle>", b"<polygon/>"), "shape"),
         (lambda x: x[: len(x) // 2], "XML"),
     ],
 )
 def test_malformed_scenarios_are_import_errors(tmp_path: Path, mutate, message):
-    path = write_scenario(tmp_path / "in", "ZAM_Test-1_1_T-1", [straight_obstacle("1", 0.0, 0.0, 5.0, range(5))],
-                          gz=False)
+    path = write_scenario(
+        tmp_path / "in", "ZAM_Test-1_1_T-1", [straight_obstacle("1", 0.0, 0.0, 5.0, range(5))], gz=False
+    )
     path.write_bytes(mutate(path.read_bytes()))
     with pytest.raises(ImportDataError, match=message) as err:
         import_commonroad([path], tmp_path / "out")

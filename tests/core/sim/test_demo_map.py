@@ -88,9 +88,7 @@ def test_crosswalks_cross_each_arm_just_outside_the_junction(graph):
         walk = Polygon(graph.crosswalks[f"C_{arm}"].polygon)
         assert not walk.intersects(junction)
         assert walk.distance(junction) < 3.0
-        crossed = {
-            lane.id for lane in graph.lanes.values() if LineString(lane.centerline).intersects(walk)
-        }
+        crossed = {lane.id for lane in graph.lanes.values() if LineString(lane.centerline).intersects(walk)}
         # The crosswalk spans the whole road: both lanes in and both lanes out of that arm.
         assert {f"{arm}_in_0", f"{arm}_in_1", f"{arm}_out_0", f"{arm}_out_1"} <= crossed
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -14,6 +17,7 @@ from core.logs.contract import ObstacleType
 from core.logs.reader import read_log
 from core.logs.writer import write_log
 from core.sim import demo_map, generate_demo_area, simulate
+from core.sim.scenario import ScenarioConfig
 
 SEED = 0
 
@@ -39,8 +43,15 @@ def tracks(log):
         a = np.array(r)
         (kind, length, width), *rest = meta[tid]
         assert not rest, f"type or size of track {tid} changes"
-        out[tid] = {"k": a[:, 0].astype(int), "xy": a[:, 1:3], "h": a[:, 3], "v": a[:, 4:6],
-                    "type": kind, "length": length, "width": width}
+        out[tid] = {
+            "k": a[:, 0].astype(int),
+            "xy": a[:, 1:3],
+            "h": a[:, 3],
+            "v": a[:, 4:6],
+            "type": kind,
+            "length": length,
+            "width": width,
+        }
     return out
 
 
@@ -54,7 +65,7 @@ def _net_heading_change(d) -> float:
 
 
 def _straight_runs(d, min_steps: int = 30):
-    """(lateral coordinate, frame indices) of stretches driven along a map axis, lane changes included
+    """Lateral coordinates of stretches driven along a map axis, lane changes included
     (their heading stays within ~8 degrees of the lane; every lane outside
     the junction is axis-aligned, so the lateral coordinate is x or y)."""
     h = d["h"]
@@ -66,13 +77,13 @@ def _straight_runs(d, min_steps: int = 30):
     bounds = np.flatnonzero(np.diff(key)) + 1
     for run in np.split(np.arange(len(h)), bounds):
         if len(run) >= min_steps and axis[run[0]] >= 0:
-            yield d["xy"][run, 1 - axis[run[0]]], run
+            yield d["xy"][run, 1 - axis[run[0]]]
 
 
 def _lane_changes(d):
     """Lateral coordinate series of straight stretches whose lateral position shifts by ~a lane."""
     out = []
-    for lat, run in _straight_runs(d):
+    for lat in _straight_runs(d):
         shift = float(np.median(lat[-10:]) - np.median(lat[:10]))
         if abs(abs(shift) - 3.5) < 0.4:
             out.append(lat - np.median(lat[:10]))
@@ -98,7 +109,7 @@ def test_vehicles_turn_left_turn_right_and_change_lanes(tracks):
     assert lefts and rights and lane_changers and keeping_lane, (lefts, rights, lane_changers, keeping_lane)
     # Nobody drifts: outside lane changes a straight stretch stays within a few cm of its lane.
     for t in keeping_lane:
-        for lat, _ in _straight_runs(vehicles[t]):
+        for lat in _straight_runs(vehicles[t]):
             assert np.ptp(lat) < 0.3, t
 
 
@@ -174,6 +185,20 @@ def test_tracks_appear_and_disappear_without_gaps(log, tracks):
     assert any(d["k"][-1] < len(log.frames) - 1 for d in tracks.values())
 
 
+def test_perception_range_limits_what_is_seen():
+    ranged = simulate(SEED, duration_s=30.0, config=ScenarioConfig(perception_range_m=50.0))
+    full = simulate(SEED, duration_s=30.0)
+    assert any(f.obstacles for f in ranged.frames)
+    for near, every, pose in zip(ranged.frames, full.frames, full.ego_poses, strict=True):
+        # The same world, only filtered: what is seen is what the unlimited log has within the range.
+        assert all(o in every.obstacles for o in near.obstacles)
+        dist = {o.track_id: np.hypot(o.x - pose.x, o.y - pose.y) for o in every.obstacles}
+        seen = {o.track_id for o in near.obstacles}
+        assert all(dist[t] < 50.2 for t in seen)
+        assert {t for t, d in dist.items() if d < 49.8} <= seen
+    assert sum(map(len, (f.obstacles for f in full.frames))) > 2 * sum(map(len, (f.obstacles for f in ranged.frames)))
+
+
 def test_sizes_by_type(tracks):
     for d in _vehicles(tracks).values():
         assert 4.0 <= d["length"] <= 9.5 and 1.7 <= d["width"] <= 2.6
@@ -212,6 +237,23 @@ def test_same_seed_same_bytes_and_different_seeds_differ(tmp_path: Path):
     c = generate_demo_area(tmp_path / "c", n_logs=1, seed=6, duration_s=15.0)
     assert c["logs"][0].read_bytes() != a["logs"][0].read_bytes()
     assert sorted(p.name for p in (tmp_path / "a" / "logs").iterdir()) == ["demo_0.mcap", "demo_1.mcap"]
+
+
+def test_same_seed_same_bytes_in_another_process(tmp_path: Path):
+    """Nothing may depend on per-process state such as str hashing (set order)."""
+    here = generate_demo_area(tmp_path / "here", n_logs=1, seed=9, duration_s=10.0)
+    code = (
+        "import sys; from core.sim import generate_demo_area; "
+        "generate_demo_area(sys.argv[1], n_logs=1, seed=9, duration_s=10.0)"
+    )
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "there")],
+        check=True,
+        env=env,
+        cwd=Path(__file__).resolve().parents[3],
+    )
+    assert (tmp_path / "there" / "logs" / "demo_0.mcap").read_bytes() == here["logs"][0].read_bytes()
 
 
 def test_bad_arguments_are_config_errors(tmp_path: Path):
