@@ -43,5 +43,24 @@ def import_commonroad(
                    f"another); hold out whole groups: {area.overlap_groups_path}")
 
 
+def main() -> None:
+    """Entry point: domain and connection errors end with one readable line, not a traceback."""
+    import sys
+
+    import httpx
+
+    from core.errors import FleetcastError
+
+    try:
+        app()
+    except FleetcastError as e:
+        typer.secho(f"error: {e}", fg="red", err=True)
+        sys.exit(1)
+    except httpx.ConnectError as e:
+        typer.secho(f"error: cannot reach the Fleetcast server ({e}); is `fleetcast serve` running and "
+                    "FLEETCAST_URL right?", fg="red", err=True)
+        sys.exit(1)
+
+
 if __name__ == "__main__":
-    app()
+    main()
