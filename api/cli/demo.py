@@ -74,10 +74,15 @@ def demo(
         console.rule("[bold]3. Uploading over HTTP")
         c.ensure_area(DEMO_AREA, DEMO_GEOFENCE, DEMO_ORIGIN, "Synthetic 4-way junction and multi-lane road")
         mv = c.upload_map(DEMO_AREA, Path(generated["map"]))
-        console.print(f"map version {mv['version']}: {mv['summary']}")
+        summary = mv["summary"]
+        console.print(f"map version {mv['version']}: {summary['lanes']} lanes, {summary['junctions']} junction(s), "
+                      f"{summary['crosswalks']} crosswalks")
         ids = [c.upload_log(DEMO_AREA, Path(p))["id"] for p in generated["logs"]]
         for row in c.wait_logs(DEMO_AREA, ids):
-            console.print(f"  {row['filename']}: {row['status']} {row['stats'] or row['reason']}")
+            st = row["stats"]
+            detail = (f"{st['frames']} frames, {st['duration_s']:.0f} s, " + ", ".join(
+                f"{n} {t}" for t, n in st["obstacles_by_type"].items() if n)) if st else row["reason"]
+            console.print(f"  {row['filename']}: {row['status']} ({detail})")
         console.rule("[bold]4. Running a full job")
         job = c.start_job(DEMO_AREA)
         job = follow(c, job["id"])

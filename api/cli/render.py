@@ -6,7 +6,7 @@ from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
-from rich.table import Table
+from rich.table import Column, Table
 
 console = Console()
 
@@ -15,9 +15,12 @@ class JobProgressDisplay:
     """One progress bar per stage, updated from `GET /v1/jobs/{id}` polls."""
 
     def __init__(self) -> None:
-        self.progress = Progress(TextColumn("{task.fields[stage]:<9}"), BarColumn(), TaskProgressColumn(),
-                                 TextColumn("{task.fields[state]:<10} {task.fields[info]}"), TimeElapsedColumn(),
-                                 console=console)
+        self.progress = Progress(
+            TextColumn("{task.fields[stage]}", table_column=Column(no_wrap=True, min_width=9)),
+            BarColumn(bar_width=20), TaskProgressColumn(),
+            TextColumn("{task.fields[state]}", table_column=Column(no_wrap=True, min_width=9)),
+            TextColumn("{task.fields[info]}", table_column=Column(overflow="ellipsis", no_wrap=True)),
+            TimeElapsedColumn(), console=console)
         self.tasks: dict[str, Any] = {}
 
     def __enter__(self) -> JobProgressDisplay:
@@ -51,19 +54,13 @@ def print_report(report: dict) -> None:
                   + ", ".join(r["road_test_id"] for r in split["eval_logs"]))
     console.print(f"Evaluation windows: {report['evaluation']['windows']} "
                   f"(one per obstacle every {report['evaluation']['stride_steps'] / 10:g} s)")
-    for subset in ("overall", "moving"):
-        table = Table(title=f"ADE / FDE in metres — {subset}")
-        table.add_column("model")
-        horizons = [m["horizon_s"] for m in next(iter(report["metrics"].values()))[subset]]
-        for h in horizons:
-            table.add_column(f"ADE {h:g}s", justify="right")
-            table.add_column(f"FDE {h:g}s", justify="right")
-            table.add_column(f"n {h:g}s", justify="right")
+    for subset, label in (("overall", "all obstacles"), ("moving", "obstacles moving > 1 m in 3 s")):
+        table = Table(title=f"ADE / FDE in metres on held-out logs — {label}")
+        for name in ("model", "horizon", "ADE", "FDE", "windows"):
+            table.add_column(name, justify="left" if name == "model" else "right", no_wrap=True)
         for model, res in report["metrics"].items():
-            cells = []
             for m in res[subset]:
-                cells += [_fmt(m["ade_m"]), _fmt(m["fde_m"]), str(m["count"])]
-            table.add_row(model, *cells)
+                table.add_row(model, f"{m['horizon_s']:g} s", _fmt(m["ade_m"]), _fmt(m["fde_m"]), str(m["count"]))
         console.print(table)
     for model, t in report.get("tuning", {}).items():
         if "chosen" in t:
