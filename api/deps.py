@@ -12,22 +12,15 @@ from sqlalchemy.orm import Session
 
 from api.errors import ApiError, not_found
 from storage import repositories as repo
-from storage.db import new_session
+from storage.db import session_scope
 from storage.keys import authenticate
 from storage.models import Area
 from storage.settings import Settings, get_settings
 
 
 def get_session() -> Iterator[Session]:
-    session = new_session()
-    try:
+    with session_scope() as session:
         yield session
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
 
 
 SessionDep = Annotated[Session, Depends(get_session)]

@@ -60,6 +60,3 @@ def session_scope() -> Iterator[Session]:
     finally:
         session.close()
 
-
-def new_session() -> Session:
-    return _sessionmaker(get_settings().database_url)()

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import io
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -74,3 +76,23 @@ def concat(tables: list[FeatureTable]) -> dict[str, np.ndarray]:
         return {}
     names = tables[0].columns.keys()
     return {n: np.concatenate([t.columns[n] for t in tables]) for n in names}
+
+
+def per_track_table(
+    road_test_id: str,
+    tracks: Mapping[str, Any],
+    columns_of: Callable[[Any, np.ndarray, np.ndarray], dict[str, np.ndarray]],
+    empty: dict[str, np.ndarray],
+) -> FeatureTable:
+    """One row per track sample, tracks in id order. `columns_of(track, times_s, xy)` gives a track's
+    columns; `empty` gives the column shapes of a log without obstacles."""
+    ids, stamps, parts = [], [], []
+    for track_id, tr in sorted(tracks.items()):
+        t_s = (tr.timestamps_ns - tr.timestamps_ns[0]) / 1e9
+        parts.append(columns_of(tr, t_s, np.stack([tr.x, tr.y], axis=1)))
+        ids.append(np.full(len(t_s), track_id))
+        stamps.append(np.asarray(tr.timestamps_ns, dtype=np.int64))
+    if not parts:
+        return FeatureTable(road_test_id, np.zeros((0,), str), np.zeros((0,), np.int64), dict(empty))
+    columns = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+    return FeatureTable(road_test_id, np.concatenate(ids), np.concatenate(stamps), columns)
