@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -11,6 +12,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.errors import ConfigError, FleetcastError, LogRejected, MapImportError
 from storage.blobs import StorageError
+
+
+log = logging.getLogger("fleetcast.api")
 
 
 class ApiError(Exception):
@@ -47,6 +51,13 @@ def install_error_handlers(app: FastAPI) -> None:
             f"{'.'.join(str(p) for p in e.get('loc', []))}: {e.get('msg')}" for e in exc.errors()
         )
         return JSONResponse(_body("invalid_request", f"request is invalid: {problems}"), status_code=422)
+
+    @app.exception_handler(Exception)
+    async def _unexpected(req: Request, exc: Exception) -> JSONResponse:
+        # Still a JSON body a person can act on; the traceback goes to the server log.
+        log.exception("unhandled error on %s %s", req.method, req.url.path)
+        return JSONResponse(_body("internal_error", f"internal error ({type(exc).__name__}); the server log "
+                                  "has the details"), status_code=500)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_req: Request, exc: StarletteHTTPException) -> JSONResponse:

@@ -64,5 +64,6 @@ def print_report(report: dict) -> None:
         console.print(table)
     for model, t in report.get("tuning", {}).items():
         if "chosen" in t:
+            edge = " — at the edge of the grid; consider widening it" if t.get("at_grid_edge") else ""
             console.print(f"Tuned {model}.{t['parameter']} = {t['chosen']} on {t['windows']} training windows "
-                          f"({t['objective']})")
+                          f"({t['objective']}){edge}")

@@ -90,8 +90,11 @@ def tune_models(
         progress((i + 1) / len(cfg.tune.kalman_process_noise_grid), {"candidates_scored": i + 1})
     best = min(grid, key=lambda g: g["ade_m"])
     kf.set_process_noise(best["process_noise"])
+    edges = (min(cfg.tune.kalman_process_noise_grid), max(cfg.tune.kalman_process_noise_grid))
     report[KalmanModel.name] = {"parameter": "process_noise", "objective": f"ADE {cfg.tune.horizon_s} s",
-                                "windows": int(len(idx)), "grid": grid, "chosen": best["process_noise"]}
+                                "windows": int(len(idx)), "grid": grid, "chosen": best["process_noise"],
+                                # At an edge the optimum may lie outside the grid: widen it in the config.
+                                "at_grid_edge": best["process_noise"] in edges}
     return report
 
 
