@@ -13,7 +13,6 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from core.errors import ConfigError, FleetcastError, LogRejected, MapImportError
 from storage.blobs import StorageError
 
-
 log = logging.getLogger("fleetcast.api")
 
 
