@@ -19,7 +19,8 @@ for _var in ("FLEETCAST_DATABASE_URL", "FLEETCAST_BROKER_URL", "FLEETCAST_RESULT
     os.environ.pop(_var, None)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO_ROOT.parent / "shared" / "data"
+# The real data lives beside the checkout (../shared/data); FLEETCAST_SHARED_DATA points elsewhere.
+SHARED_DATA = Path(os.environ.get("FLEETCAST_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
 
 
 @pytest.fixture(scope="session")

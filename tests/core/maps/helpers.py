@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from core.maps.model import Crosswalk, Junction, Lane, LaneGraph
+from tests.conftest import REPO_ROOT, SHARED_DATA  # noqa: F401 - REPO_ROOT is re-exported for the map tests
 
-REPO_ROOT = Path(__file__).resolve().parents[3]
-NGSIM_DIR = REPO_ROOT / ".." / "shared" / "data" / "ngsim"
+NGSIM_DIR = SHARED_DATA / "ngsim"
 
 
 def ngsim_file(name: str) -> bytes:
