@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from core.maps.model import Crosswalk, Junction, Lane, LaneGraph
-from tests.conftest import REPO_ROOT, SHARED_DATA  # noqa: F401 - REPO_ROOT is re-exported for the map tests
+from tests.conftest import SHARED_DATA
 
 NGSIM_DIR = SHARED_DATA / "ngsim"
 

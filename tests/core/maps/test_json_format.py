@@ -8,7 +8,8 @@ import pytest
 
 from core.errors import MapImportError
 from core.maps.json_format import dump_lane_graph_json, parse_lane_graph_json
-from tests.core.maps.helpers import REPO_ROOT, assert_graphs_equal, junction_graph, lane, two_way_road
+from tests.conftest import REPO_ROOT
+from tests.core.maps.helpers import assert_graphs_equal, junction_graph, lane, two_way_road
 
 
 def _doc(*lanes: dict, **top: object) -> bytes:
