@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.pipeline.checks import number, numbers
+
 TYPE_NAMES = {0: "vehicle", 1: "pedestrian", 2: "bicycle", 3: "unknown"}
 
 
@@ -21,6 +23,13 @@ class EvaluationConfig:
     min_history_points: int = 2
     moving_threshold_m: float = 1.0  # "moving": displaced more than this over 3 s
     step_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        number("evaluation", "stride_steps", self.stride_steps, 1, 10_000, integer=True)
+        numbers("evaluation", "horizons_s", self.horizons_s, 0.0, 10.0, open_lo=True)
+        number("evaluation", "min_history_points", self.min_history_points, 1, 200, integer=True)
+        number("evaluation", "moving_threshold_m", self.moving_threshold_m, 0.0, 1000.0)
+        number("evaluation", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
 
 
 def select_windows(

@@ -10,6 +10,7 @@ import numpy as np
 
 from core.features.sampling import sample_track
 from core.features.table import FeatureTable, per_track_table
+from core.pipeline.checks import number
 
 TYPE_CODES = {"vehicle": 0, "pedestrian": 1, "bicycle": 2, "unknown": 3}
 
@@ -19,6 +20,11 @@ class AnnotateConfig:
     step_s: float = 0.1
     horizon_s: float = 8.0  # label up to 8 s where the log reaches that far
     max_gap_s: float = 0.25  # a track missing for longer than this has no label across the gap
+
+    def __post_init__(self) -> None:
+        number("annotate", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
+        number("annotate", "horizon_s", self.horizon_s, 0.0, 10.0, open_lo=True)
+        number("annotate", "max_gap_s", self.max_gap_s, 0.0, 10.0)
 
     @property
     def steps(self) -> int:

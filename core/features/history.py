@@ -11,6 +11,7 @@ import numpy as np
 from core.features.annotate import type_code
 from core.features.sampling import sample_track
 from core.features.table import FeatureTable, per_track_table
+from core.pipeline.checks import number
 
 
 @dataclass(frozen=True, slots=True)
@@ -18,6 +19,11 @@ class HistoryConfig:
     step_s: float = 0.1
     history_steps: int = 20  # 2 s, as Apollo's semantic-map LSTM
     max_gap_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        number("history", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
+        number("history", "history_steps", self.history_steps, 2, 200, integer=True)
+        number("history", "max_gap_s", self.max_gap_s, 0.0, 10.0)
 
 
 def extract_history(

@@ -62,6 +62,8 @@ class PredictionModel(ABC):
                 f"unknown config key(s) {sorted(unknown)} for model {cls.name}; known: {sorted(fields)}",
                 model=cls.name,
             )
+        if overrides is not None and not isinstance(overrides, dict):
+            raise ConfigError(f"overrides of model {cls.name} must be an object", model=cls.name)
         return cls(cls.Config(**(overrides or {})))
 
     @abstractmethod

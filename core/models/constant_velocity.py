@@ -7,7 +7,9 @@ from typing import Any, Literal
 
 import numpy as np
 
+from core.errors import ConfigError
 from core.models.base import OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
+from core.pipeline.checks import number
 
 
 @dataclass(frozen=True, slots=True)
@@ -15,6 +17,12 @@ class ConstantVelocityConfig:
     # "state": the perceived velocity in the log; "finite_difference": from the last two positions.
     velocity_source: Literal["state", "finite_difference"] = "state"
     step_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.velocity_source not in ("state", "finite_difference"):
+            raise ConfigError("models.constant_velocity.velocity_source must be 'state' or 'finite_difference'",
+                              key="velocity_source")
+        number("models.constant_velocity", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
 
 
 class ConstantVelocityModel(PredictionModel):

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from core.models.base import OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
+from core.pipeline.checks import number
 
 
 @dataclass(frozen=True, slots=True)
@@ -17,6 +18,12 @@ class KalmanConfig:
     process_noise: float = 0.01  # q: white-acceleration spectral density, m²/s³ (Apollo's default)
     measurement_noise: float = 0.25  # r: position variance, m² (Apollo's default)
     initial_velocity_variance: float = 0.1  # p, m²/s²
+
+    def __post_init__(self) -> None:
+        number("models.kalman", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
+        number("models.kalman", "process_noise", self.process_noise, 0.0, 1e6, open_lo=True)
+        number("models.kalman", "measurement_noise", self.measurement_noise, 0.0, 1e6, open_lo=True)
+        number("models.kalman", "initial_velocity_variance", self.initial_velocity_variance, 0.0, 1e6, open_lo=True)
 
 
 def _matrices(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:

@@ -13,6 +13,7 @@ from core.evaluation.metrics import EvaluationConfig
 from core.features.annotate import AnnotateConfig
 from core.features.history import HistoryConfig
 from core.models.registry import DEFAULT_MODELS, model_class
+from core.pipeline.checks import number, numbers
 
 STAGES = ("validate", "annotate", "extract", "train", "tune", "evaluate", "package")
 
@@ -24,6 +25,12 @@ class TuneConfig:
     max_windows: int = 20000
     horizon_s: float = 3.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        numbers("tune", "kalman_process_noise_grid", self.kalman_process_noise_grid, 0.0, 1e6, open_lo=True)
+        number("tune", "max_windows", self.max_windows, 1, 10_000_000, integer=True)
+        number("tune", "horizon_s", self.horizon_s, 0.0, 10.0, open_lo=True)
+        number("tune", "seed", self.seed, 0, 2**32 - 1, integer=True)
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,12 +72,24 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
     if not names:
         raise ConfigError("a job needs at least one model")
     model_overrides = overrides.get("models", {}) or {}
-    for name in set(names) | set(model_overrides):
-        cls = model_class(name)
-        cls.from_overrides(model_overrides.get(name))  # validates keys now, not mid-job
+    if not isinstance(model_overrides, dict):
+        raise ConfigError("config.models must map model names to their overrides", section="models")
     built = {k: _build(cls, k, overrides.get(k, {}) or {}) for k, cls in sections.items()}
-    if built["annotate"].step_s != built["history"].step_s:
-        raise ConfigError("annotate.step_s and history.step_s must be equal")
+    step_s = built["annotate"].step_s
+    for name in set(names) | set(model_overrides):
+        model = model_class(name).from_overrides(model_overrides.get(name))  # validates now, not mid-job
+        model_step = getattr(model.config, "step_s", step_s)
+        if model_step != step_s:
+            raise ConfigError(f"models.{name}.step_s ({model_step}) must equal annotate.step_s ({step_s})")
+    for section in ("history", "evaluation"):
+        if built[section].step_s != step_s:
+            raise ConfigError(f"{section}.step_s ({built[section].step_s}) must equal annotate.step_s ({step_s})")
+    horizon = built["annotate"].horizon_s
+    too_long = [h for h in built["evaluation"].horizons_s if h > horizon + 1e-9]
+    if too_long:
+        raise ConfigError(f"evaluation.horizons_s {too_long} exceed annotate.horizon_s ({horizon})")
+    if built["tune"].horizon_s > horizon + 1e-9:
+        raise ConfigError(f"tune.horizon_s ({built['tune'].horizon_s}) exceeds annotate.horizon_s ({horizon})")
     return JobConfig(models=names, model_overrides=model_overrides, **built)
 
 

@@ -32,6 +32,10 @@ def test_job_config_errors_are_422_and_named(app_client, keys, alpha_logs):
     assert r.status_code == 422 and "horizon" in r.json()["message"]
     r = _start(app_client, keys["uploader"], log_ids=alpha_logs, stages=["train"])
     assert r.status_code == 422 and "prefix" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, config={"annotate": {"horizon_s": 1e6}})
+    assert r.status_code == 422 and "annotate.horizon_s" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, config={"models": {"kalman": {"step_s": 0.2}}})
+    assert r.status_code == 422 and "must equal annotate.step_s" in r.json()["message"]
     r = _start(app_client, keys["uploader"], log_ids=alpha_logs[:1])
     assert r.status_code == 422 and "at least one training and one held-out log" in r.json()["message"]
     r = _start(app_client, keys["uploader"], log_ids=["not-a-log"])
@@ -106,7 +110,7 @@ def test_failed_stage_names_itself_and_retry_resumes_there(app_client, keys, alp
     store.delete(key)
     try:
         r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[1]],
-                   config={"annotate": {"horizon_s": 6.0}})
+                   config={"annotate": {"horizon_s": 6.0}, "evaluation": {"horizons_s": [1.0, 3.0]}})
         job = wait_job(app_client, keys["uploader"], r.json()["id"])
     finally:
         store.put_bytes(key, saved)

@@ -17,7 +17,10 @@ def test_overrides_round_trip_and_change_the_hash():
 @pytest.mark.parametrize("overrides, needle", [
     ({"annotat": {}}, "unknown config section"),
     ({"history": {"history_stepz": 3}}, "history_stepz"),
-    ({"annotate": {"step_s": 0.2}}, "step_s must be equal"),
+    ({"annotate": {"step_s": 0.2}}, "must equal annotate.step_s"),
+    ({"annotate": {"horizon_s": 2.0}}, "exceed annotate.horizon_s"),
+    ({"tune": {"kalman_process_noise_grid": []}}, "non-empty list"),
+    ({"annotate": {"step_s": "0.1"}}, "must be a number"),
     ({"models": {"kalman": {"q": 1}}}, "'q'"),
 ])
 def test_bad_overrides_are_named(overrides, needle):
