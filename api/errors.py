@@ -11,7 +11,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.errors import ConfigError, FleetcastError, LogRejected, MapImportError
-from storage.blobs import StorageError
+from storage.blobs import BlobNotFound, StorageError
 
 log = logging.getLogger("fleetcast.api")
 
@@ -26,7 +26,9 @@ def not_found(what: str, ident: str) -> ApiError:
     return ApiError(404, "not_found", f"{what} {ident!r} not found (or not visible to this key)")
 
 
-_DOMAIN_STATUS = {ConfigError: 422, MapImportError: 422, LogRejected: 422, StorageError: 503}
+# Order matters: the first matching class wins. Lost data is a server fault (500), not worth a retry;
+# other storage errors are usually transient (503).
+_DOMAIN_STATUS = {ConfigError: 422, MapImportError: 422, LogRejected: 422, BlobNotFound: 500, StorageError: 503}
 
 
 def _body(error: str, message: str, where: dict[str, Any] | None = None) -> dict[str, Any]:

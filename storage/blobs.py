@@ -23,12 +23,33 @@ class StorageError(FleetcastError):
     kind = "storage_error"
 
 
+class BlobNotFound(StorageError):
+    """A key that should exist does not: lost data, never worth retrying."""
+
+    kind = "blob_not_found"
+
+
 def _check_key(key: str) -> str:
     # Keys are built by the service from ids and hashes; refuse anything that could escape the root.
     parts = key.split("/")
     if not key or key.startswith("/") or any(p in ("", ".", "..") for p in parts) or "\\" in key:
         raise StorageError("invalid blob key", key=key)
     return key
+
+
+def remove_stale_files(directory: Path, older_than_s: float) -> int:
+    import time
+
+    cutoff = time.time() - older_than_s
+    removed = 0
+    for p in directory.iterdir():
+        try:
+            if p.is_file() and p.stat().st_mtime < cutoff:
+                p.unlink()
+                removed += 1
+        except FileNotFoundError:
+            continue  # its writer finished or cleaned it up meanwhile
+    return removed
 
 
 class BlobStore(Protocol):
@@ -61,7 +82,7 @@ class LocalBlobStore:
         try:
             return self._path(key).stat().st_size
         except FileNotFoundError as e:
-            raise StorageError("blob not found", key=key) from e
+            raise BlobNotFound("blob not found", key=key) from e
 
     @contextmanager
     def writer(self, key: str) -> Iterator[BinaryIO]:
@@ -93,19 +114,19 @@ class LocalBlobStore:
         try:
             return self._path(key).read_bytes()
         except FileNotFoundError as e:
-            raise StorageError("blob not found", key=key) from e
+            raise BlobNotFound("blob not found", key=key) from e
 
     def open_read(self, key: str) -> BinaryIO:
         try:
             return open(self._path(key), "rb")
         except FileNotFoundError as e:
-            raise StorageError("blob not found", key=key) from e
+            raise BlobNotFound("blob not found", key=key) from e
 
     @contextmanager
     def local_copy(self, key: str) -> Iterator[Path]:
         path = self._path(key)
         if not path.is_file():
-            raise StorageError("blob not found", key=key)
+            raise BlobNotFound("blob not found", key=key)
         yield path
 
     def delete(self, key: str) -> None:
@@ -122,13 +143,10 @@ class LocalBlobStore:
         if not os.access(self.root, os.W_OK):
             raise StorageError("storage directory is not writable", path=str(self.root))
 
-    def clean_temporaries(self) -> int:
-        """Remove leftovers of writers that died mid-write; returns how many were removed."""
-        removed = 0
-        for p in self.tmp.iterdir():
-            p.unlink(missing_ok=True)
-            removed += 1
-        return removed
+    def clean_temporaries(self, older_than_s: float = 3600.0) -> int:
+        """Remove leftovers of writers that died mid-write; returns how many were removed. Only files
+        older than `older_than_s`: another process sharing this directory may be writing right now."""
+        return remove_stale_files(self.tmp, older_than_s)
 
 
 class S3BlobStore:

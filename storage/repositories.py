@@ -94,12 +94,14 @@ def stage(session: Session, job_id: str, name: str) -> JobStage | None:
     return session.scalar(select(JobStage).where(JobStage.job_id == job_id, JobStage.name == name))
 
 
-def claim_stage(session: Session, job_id: str, name: str) -> bool:
-    """Conditional update: only a queued stage, or one whose worker died mid-run, can be claimed."""
+def claim_stage(session: Session, job_id: str, name: str, max_attempts: int) -> bool:
+    """Conditional update: only a queued stage, or one whose worker died mid-run (redelivered), can be
+    claimed, and only while it has attempts left."""
     now = utcnow()
     res = session.execute(
         update(JobStage)
-        .where(JobStage.job_id == job_id, JobStage.name == name, JobStage.state.in_(("queued", "running")))
+        .where(JobStage.job_id == job_id, JobStage.name == name, JobStage.state.in_(("queued", "running")),
+               JobStage.attempts < max_attempts)
         .values(state="running", attempts=JobStage.attempts + 1, started_at=now, heartbeat_at=now, reason=None)
     )
     return res.rowcount == 1
@@ -113,8 +115,9 @@ def set_stage_progress(session: Session, job_id: str, name: str, progress: float
     )
 
 
-def finish_stage(session: Session, job_id: str, name: str, state: str, *, reason: str | None = None,
-                 output_key: str | None = None, counters: dict[str, Any] | None = None) -> None:
+def finish_stage(session: Session, job_id: str, name: str, state: str, run: int, *, reason: str | None = None,
+                 output_key: str | None = None, counters: dict[str, Any] | None = None) -> bool:
+    """End a running stage of the job's current run; a cancelled stage or an older run stays as it is."""
     values: dict[str, Any] = {"state": state, "finished_at": utcnow(), "reason": reason}
     if state == "succeeded":
         values["progress"] = 1.0
@@ -122,11 +125,17 @@ def finish_stage(session: Session, job_id: str, name: str, state: str, *, reason
         values["output_key"] = output_key
     if counters is not None:
         values["counters"] = counters
-    session.execute(update(JobStage).where(JobStage.job_id == job_id, JobStage.name == name).values(**values))
+    current_run = select(Job.id).where(Job.id == job_id, Job.run == run).exists()
+    res = session.execute(
+        update(JobStage)
+        .where(JobStage.job_id == job_id, JobStage.name == name, JobStage.state == "running", current_run)
+        .values(**values)
+    )
+    return res.rowcount == 1
 
 
 def set_job_state(session: Session, job_id: str, state: str, *, reason: str | None = None,
-                  only_from: Sequence[str] | None = None, **extra: Any) -> bool:
+                  only_from: Sequence[str] | None = None, run: int | None = None, **extra: Any) -> bool:
     values: dict[str, Any] = {"state": state, "reason": reason, **extra}
     if state == "running":
         values.setdefault("started_at", utcnow())
@@ -135,11 +144,27 @@ def set_job_state(session: Session, job_id: str, state: str, *, reason: str | No
     q = update(Job).where(Job.id == job_id)
     if only_from is not None:
         q = q.where(Job.state.in_(list(only_from)))
+    if run is not None:
+        q = q.where(Job.run == run)
     return session.execute(q.values(**values)).rowcount == 1
 
 
-def set_job_bundle(session: Session, job_id: str, bundle_id: str) -> None:
-    session.execute(update(Job).where(Job.id == job_id).values(bundle_id=bundle_id))
+def restart_job(session: Session, job_id: str, run: int) -> bool:
+    """Atomically move a failed or cancelled job of run `run` to the next run; False if someone else did."""
+    res = session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.run == run, Job.state.in_(("failed", "cancelled")))
+        .values(run=Job.run + 1, state="queued", reason=None, finished_at=None)
+    )
+    return res.rowcount == 1
+
+
+def set_job_bundle(session: Session, job_id: str, run: int, bundle_id: str) -> bool:
+    """Attach the bundle only while the job's current run is still running (not cancelled meanwhile)."""
+    res = session.execute(
+        update(Job).where(Job.id == job_id, Job.run == run, Job.state == "running").values(bundle_id=bundle_id)
+    )
+    return res.rowcount == 1
 
 
 def job_state(session: Session, job_id: str) -> str | None:

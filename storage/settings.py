@@ -39,6 +39,8 @@ class Settings(BaseSettings):
     stage_hard_time_limit_s: int = 3 * 3600 + 300
     # Longer than the longest stage, or Redis redelivers a running task to a second worker.
     broker_visibility_timeout_s: int = 4 * 3600
+    # A stage whose worker keeps dying (out of memory, killed) is given up after this many attempts.
+    stage_max_attempts: int = 3
 
     bootstrap_admin_key_file: Path | None = None
 

@@ -16,6 +16,7 @@ from core.errors import BundleError
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle
+from workers.progress import JobCancelled
 from workers.stages import StageContext, _eval_key, _models_key, load_models
 
 
@@ -54,6 +55,12 @@ def _metrics_summary(report: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _discard(ctx: StageContext, *keys: str) -> None:
+    """Remove artifacts of a bundle that was never published, so nothing is left orphaned."""
+    for key in keys:
+        ctx.blobs.delete(key)
+
+
 def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     with session_scope() as s:
         existing = repo.bundle_for_job(s, ctx.job_id)
@@ -82,20 +89,27 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
             }
             archive = Path(tmp) / "bundle.tar"
             manifest = write_bundle(archive, manifest, files, report)
-            archive_key = f"bundles/{ctx.area_id}/{ctx.job_id}.tar"
-            report_key = f"bundles/{ctx.area_id}/{ctx.job_id}.report.json"
+            sha, size = sha256_file(archive), archive.stat().st_size
+            # Keyed by content: a racing twin of this task can never overwrite the archive a row points at.
+            archive_key = f"bundles/{ctx.area_id}/{sha}.tar"
+            report_key = f"bundles/{ctx.area_id}/{sha}.report.json"
             ctx.blobs.put_bytes(report_key, canonical_json(report))
             ctx.blobs.put_file(archive_key, archive)
-            sha, size = sha256_file(archive), archive.stat().st_size
         try:
             with session_scope() as s:
                 row = Bundle(area_id=ctx.area_id, version=version, job_id=ctx.job_id, archive_key=archive_key,
                              report_key=report_key, sha256=sha, size_bytes=size, manifest=manifest)
                 s.add(row)
                 s.flush()
-                repo.set_job_bundle(s, ctx.job_id, row.id)
+                # Publishing and the job check are one transaction: a job cancelled meanwhile gets no bundle.
+                if not repo.set_job_bundle(s, ctx.job_id, ctx.run, row.id):
+                    raise JobCancelled("job was cancelled before its bundle was published", job=ctx.job_id)
                 return archive_key, {"bundle_id": row.id, "version": version, "sha256": sha}
+        except JobCancelled:
+            _discard(ctx, archive_key, report_key)
+            raise
         except IntegrityError:
+            _discard(ctx, archive_key, report_key)
             with session_scope() as s:
                 existing = repo.bundle_for_job(s, ctx.job_id)
                 if existing is not None:  # a redelivered twin of this task finished first

@@ -39,6 +39,7 @@ class LogRef:
 @dataclass(slots=True)
 class StageContext:
     job_id: str
+    run: int
     area_id: str
     area_name: str
     spec: dict[str, Any]
@@ -57,7 +58,7 @@ class StageContext:
         return self.train_logs + self.eval_logs
 
 
-def load_context(job_id: str, stage: str, blobs: BlobStore) -> StageContext:
+def load_context(job_id: str, stage: str, run: int, blobs: BlobStore) -> StageContext:
     with session_scope() as s:
         job = repo.job_by_id(s, job_id)
         if job is None:
@@ -73,7 +74,7 @@ def load_context(job_id: str, stage: str, blobs: BlobStore) -> StageContext:
             return LogRef(r.id, r.sha256, r.blob_key, r.road_test_id or r.id, dict(r.topics or {}))
 
         return StageContext(
-            job_id, job.area_id, area.name, spec, config_from_dict(spec["config"]),
+            job_id, run, job.area_id, area.name, spec, config_from_dict(spec["config"]),
             [ref(i) for i in spec["train_log_ids"]], [ref(i) for i in spec["eval_log_ids"]],
             blobs, StageProgress(job_id, stage),
         )

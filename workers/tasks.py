@@ -5,14 +5,16 @@ from __future__ import annotations
 
 import logging
 
+from celery import Task
 from celery.exceptions import Ignore, SoftTimeLimitExceeded
 
 from core.errors import ConfigError, FleetcastError, LogRejected
 from core.logs.contract import Topics
 from core.logs.reader import log_stats, read_log
 from storage import repositories as repo
-from storage.blobs import get_blob_store
+from storage.blobs import StorageError, get_blob_store
 from storage.db import session_scope
+from storage.settings import get_settings
 from workers.celery_app import celery_app
 from workers.package import stage_package
 from workers.progress import JobCancelled
@@ -23,42 +25,60 @@ log = logging.getLogger("fleetcast.workers")
 ALL_STAGE_FUNCTIONS = {**STAGE_FUNCTIONS, "package": stage_package}
 
 
-@celery_app.task(name="fleetcast.validate_log", acks_late=True, reject_on_worker_lost=True)
-def validate_log(log_id: str) -> None:
-    """Decode a stored upload against the log contract; it becomes `valid` with stats or `rejected`."""
+@celery_app.task(name="fleetcast.validate_log", bind=True, acks_late=True, reject_on_worker_lost=True,
+                 autoretry_for=(StorageError,), retry_backoff=2, retry_backoff_max=60, max_retries=4)
+def validate_log(self: Task, log_id: str) -> None:
+    """Decode a stored upload against the log contract; it becomes `valid` with stats or `rejected`.
+    Storage errors are retried with backoff; past the cap the log is rejected with the reason, and a
+    re-upload of the same file validates it again."""
     with session_scope() as s:
         if not repo.claim_log_validation(s, log_id):
             return  # already decided by an earlier delivery
         row = repo.log_by_id(s, log_id)
         blob_key, topics = row.blob_key, dict(row.topics or {})
-    blobs = get_blob_store()
     try:
-        with blobs.local_copy(blob_key) as path:
+        with get_blob_store().local_copy(blob_key) as path:
             decoded = read_log(path, Topics(**topics))
-        stats = log_stats(decoded)
-        road_test_id = decoded.metadata.road_test_id
     except (LogRejected, ConfigError) as e:
-        with session_scope() as s:
-            row = repo.log_by_id(s, log_id)
-            row.status, row.reason = "rejected", str(e)
+        _decide(log_id, "rejected", str(e))
         return
+    except StorageError as e:
+        if self.request.retries >= self.max_retries:
+            _decide(log_id, "rejected", f"could not be validated, storage failed: {e}; upload it again to retry")
+            return
+        raise
+    _decide(log_id, "valid", None, log_stats(decoded), decoded.metadata.road_test_id)
+
+
+def _decide(log_id: str, status: str, reason: str | None, stats: dict | None = None,
+            road_test_id: str = "") -> None:
     with session_scope() as s:
         row = repo.log_by_id(s, log_id)
-        row.status, row.reason, row.stats = "valid", None, stats
-        row.road_test_id = road_test_id or row.id
+        row.status, row.reason = status, reason
+        if stats is not None:
+            row.stats = stats
+            row.road_test_id = road_test_id or row.id
 
 
-def _fail(job_id: str, stage: str, state: str, reason: str) -> None:
+def _fail(job_id: str, stage: str, run: int, state: str, reason: str) -> None:
     with session_scope() as s:
-        repo.finish_stage(s, job_id, stage, state, reason=reason)
+        repo.finish_stage(s, job_id, stage, state, run, reason=reason)
         if state == "failed":
             repo.set_job_state(s, job_id, "failed", reason=f"stage {stage} failed: {reason}",
-                               only_from=("queued", "running"))
+                               only_from=("queued", "running"), run=run)
 
 
-@celery_app.task(name="fleetcast.run_stage", acks_late=True, reject_on_worker_lost=True)
+class StageTask(Task):
+    def on_failure(self, exc, task_id, args, kwargs, einfo) -> None:  # noqa: ANN001 - Celery's signature
+        # Reached only for what the task body could not record itself: the hard time limit.
+        job_id, stage, run = args[:3]
+        _fail(job_id, stage, run, "failed", f"stage stopped by the worker: {type(exc).__name__}: {exc}")
+
+
+@celery_app.task(name="fleetcast.run_stage", base=StageTask, acks_late=True, reject_on_worker_lost=True)
 def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
     """Run one pipeline stage of a job. A chain of these is the job; `Ignore` stops the chain."""
+    max_attempts = get_settings().stage_max_attempts
     with session_scope() as s:
         job = repo.job_by_id(s, job_id)
         current = repo.stage(s, job_id, stage)
@@ -66,28 +86,37 @@ def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
             raise Ignore()
         if current.state == "succeeded":
             return  # redelivered after it finished: the chain goes on to the next stage
-        if not repo.claim_stage(s, job_id, stage):
-            raise Ignore()
-        repo.set_job_state(s, job_id, "running", only_from=("queued",))
+        if not repo.claim_stage(s, job_id, stage, max_attempts):
+            gave_up = current.state in ("queued", "running") and current.attempts >= max_attempts
+        else:
+            gave_up = None
+            repo.set_job_state(s, job_id, "running", only_from=("queued",), run=run)
+    if gave_up:
+        _fail(job_id, stage, run, "failed", f"gave up after {max_attempts} attempts: the worker running it "
+                                            "was lost each time (killed, out of memory?)")
+    if gave_up is not None:
+        raise Ignore()
     try:
-        ctx = load_context(job_id, stage, get_blob_store())
+        ctx = load_context(job_id, stage, run, get_blob_store())
         output_key, counters = ALL_STAGE_FUNCTIONS[stage](ctx)
     except JobCancelled:
-        _fail(job_id, stage, "cancelled", "job was cancelled")
+        _fail(job_id, stage, run, "cancelled", "job was cancelled")
         raise Ignore() from None
     except SoftTimeLimitExceeded:
-        _fail(job_id, stage, "failed", "stage exceeded its time limit")
+        _fail(job_id, stage, run, "failed", "stage exceeded its time limit")
         raise Ignore() from None
     except FleetcastError as e:
-        _fail(job_id, stage, "failed", str(e))
+        _fail(job_id, stage, run, "failed", str(e))
         raise Ignore() from None
     except Exception as e:
         # Unexpected errors still end the job with a reason naming the stage; the traceback goes to the log.
         log.exception("stage %s of job %s crashed", stage, job_id)
-        _fail(job_id, stage, "failed", f"internal error: {type(e).__name__}: {e}")
+        _fail(job_id, stage, run, "failed", f"internal error: {type(e).__name__}: {e}")
         raise Ignore() from None
     with session_scope() as s:
         counters = {**ctx.progress.counters, **counters}
-        repo.finish_stage(s, job_id, stage, "succeeded", output_key=output_key, counters=counters)
-        if last:
-            repo.set_job_state(s, job_id, "succeeded", only_from=("running",))
+        finished = repo.finish_stage(s, job_id, stage, "succeeded", run, output_key=output_key, counters=counters)
+        if finished and last:
+            repo.set_job_state(s, job_id, "succeeded", only_from=("running",), run=run)
+    if not finished:
+        raise Ignore()  # cancelled or superseded meanwhile: the chain stops here

@@ -100,13 +100,21 @@ class FleetcastClient:
             return None
         return self._check(resp).json()
 
-    def download_bundle(self, bundle_id: str, out: Path) -> Path:
+    def download_bundle(self, bundle_id: str, out: Path, expected_sha256: str | None = None) -> Path:
+        """Stream the archive to `out`; with `expected_sha256`, a mismatch leaves nothing at `out`."""
+        import hashlib
+
         tmp = out.with_suffix(out.suffix + ".part")
+        digest = hashlib.sha256()
         with self.http.stream("GET", f"/v1/bundles/{bundle_id}/archive") as resp:
             self._check(resp)
             with open(tmp, "wb") as fh:
                 for block in resp.iter_bytes():
+                    digest.update(block)
                     fh.write(block)
+        if expected_sha256 and digest.hexdigest() != expected_sha256:
+            tmp.unlink(missing_ok=True)
+            raise ClientError("downloaded bundle does not match its advertised sha256", bundle=bundle_id)
         tmp.replace(out)
         return out
 

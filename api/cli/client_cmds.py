@@ -92,7 +92,7 @@ def pull(area: str = typer.Argument(...), out: Path = typer.Option(Path("."), he
     c = client(url, key)
     meta = c.latest_bundle(area)
     out.mkdir(parents=True, exist_ok=True)
-    path = c.download_bundle(meta["id"], out / f"{area}-v{meta['version']}.tar")
+    path = c.download_bundle(meta["id"], out / f"{area}-v{meta['version']}.tar", meta["sha256"])
     manifest, _ = read_verified_bundle(path)
     console.print(f"bundle v{manifest['version']} of {area} → {path} (sha256 {meta['sha256'][:16]}…, "
                   f"{len(manifest['models'])} models, hashes verified)")

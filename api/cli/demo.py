@@ -91,7 +91,7 @@ def demo(
         console.rule("[bold]5. Pulling the bundle")
         meta = c.latest_bundle(DEMO_AREA)
         out.mkdir(parents=True, exist_ok=True)
-        path = c.download_bundle(meta["id"], out / f"{DEMO_AREA}-v{meta['version']}.tar")
+        path = c.download_bundle(meta["id"], out / f"{DEMO_AREA}-v{meta['version']}.tar", meta["sha256"])
         manifest, files = read_verified_bundle(path)
         console.print(f"{path}: version {manifest['version']}, files {sorted(files)}; every sha256 verified")
         console.rule("[bold]6. Metric report")

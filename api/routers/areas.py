@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
+from sqlalchemy.exc import IntegrityError
 
 from api.deps import PrincipalDep, SessionDep, visible_area
 from api.errors import ApiError
@@ -21,7 +22,11 @@ def create_area(body: AreaCreate, session: SessionDep, principal: PrincipalDep) 
     area = Area(name=body.name, description=body.description, geofence=[list(p) for p in body.geofence],
                 origin_lat=body.origin_lat, origin_lon=body.origin_lon, topics=body.topics.model_dump())
     session.add(area)
-    session.flush()
+    try:
+        session.commit()
+    except IntegrityError:
+        session.rollback()
+        raise ApiError(409, "conflict", f"area {body.name!r} already exists") from None
     return area
 
 

@@ -32,6 +32,12 @@ def _etag(bundle: Bundle) -> str:
     return f'"{bundle.sha256}"'
 
 
+def _matches(if_none_match: str, etag: str) -> bool:
+    """RFC 9110 weak comparison: `W/` prefixes (which proxies add) are ignored and `*` matches any."""
+    tags = [t.strip() for t in if_none_match.split(",")]
+    return "*" in tags or etag in [t[2:] if t.startswith("W/") else t for t in tags]
+
+
 @area_router.get("", response_model=list[BundlePublic])
 def list_bundles(area: str, request: Request, session: SessionDep, principal: PrincipalDep) -> list[BundlePublic]:
     row_area = visible_area(session, principal, area)
@@ -49,7 +55,7 @@ def latest_bundle(
     if bundle is None:
         raise not_found("bundle of area", area)
     etag = _etag(bundle)
-    if if_none_match and etag in [t.strip() for t in if_none_match.split(",")]:
+    if if_none_match and _matches(if_none_match, etag):
         return Response(status_code=304, headers={"ETag": etag})
     response.headers["ETag"] = etag
     return _public(request, bundle, row_area.name)

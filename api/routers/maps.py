@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import hashlib
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
-from api.deps import PrincipalDep, SessionDep, SettingsDep, visible_area
+from api.deps import Principal, PrincipalDep, SessionDep, visible_area
 from api.errors import ApiError, not_found
 from api.schemas import MapVersionPublic
-from core.maps.io import detect_format, load_map, map_summary
-from core.maps.json_format import dump_lane_graph_json
+from api.services.maps import publish_map
 from storage import repositories as repo
 from storage.blobs import get_blob_store
+from storage.db import session_scope
 from storage.models import MapVersion
 
 router = APIRouter(prefix="/v1/areas/{area}/maps", tags=["maps"])
@@ -27,14 +26,17 @@ MapFormat = Literal["fleetcast-json", "commonroad", "lanelet2"]
 
 
 @upload_router.put("/map", response_model=MapVersionPublic, status_code=201,
+                   responses={200: {"description": "Identical to the latest version: that version",
+                                    "model": MapVersionPublic}},
                    openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}, "required": True}})
 async def upload_map(
-    area: str, request: Request, session: SessionDep, principal: PrincipalDep, settings: SettingsDep,
+    area: str, request: Request, response: Response, principal: PrincipalDep,
     format: Annotated[MapFormat | None, Query(description="Source format; detected when omitted")] = None,
 ) -> MapVersion:
-    """Upload a map version: Fleetcast JSON lane graph, CommonRoad XML 2020a or Lanelet2 OSM."""
+    """Upload a map version: Fleetcast JSON lane graph, CommonRoad XML 2020a (optionally gzipped) or
+    Lanelet2 OSM. An invalid map answers 422 naming the element and leaves the current version in place."""
     principal.require("admin", "uploader")
-    row_area = visible_area(session, principal, area)
+    area_id = await run_in_threadpool(_visible_area_id, principal, area)
     chunks, size = [], 0
     async for chunk in request.stream():
         size += len(chunk)
@@ -44,17 +46,15 @@ async def upload_map(
     data = b"".join(chunks)
     if not data:
         raise ApiError(400, "empty_body", "the request body must hold the map file")
-    graph = await run_in_threadpool(load_map, data, format)
-    normalised = dump_lane_graph_json(graph)
-    version = repo.next_map_version(session, row_area.id)
-    key = f"maps/{row_area.id}/{version}.json"
-    await run_in_threadpool(get_blob_store().put_bytes, key, normalised)
-    detected = format or detect_format(data)
-    row = MapVersion(area_id=row_area.id, version=version, source_format=detected,
-                     sha256=hashlib.sha256(data).hexdigest(), blob_key=key, summary=map_summary(graph))
-    session.add(row)
-    session.flush()
+    row, created = await run_in_threadpool(publish_map, area_id, data, format)
+    if not created:
+        response.status_code = 200
     return row
+
+
+def _visible_area_id(principal: Principal, area: str) -> str:
+    with session_scope() as s:
+        return visible_area(s, principal, area).id
 
 
 @router.get("", response_model=list[MapVersionPublic])

@@ -61,14 +61,15 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
     session.add(job)
     session.commit()
-    enqueue_job(job.id, job.run, stages, settings)
+    _enqueue(session, job, stages, settings)
     return job
 
 
 def cancel_job(session: Session, job: Job) -> Job:
-    if job.state not in ("queued", "running"):
+    if not repo.set_job_state(session, job.id, "cancelled", reason="cancelled by request",
+                              only_from=("queued", "running")):
+        session.refresh(job)
         raise ApiError(409, "conflict", f"job is {job.state}; only queued or running jobs can be cancelled")
-    repo.set_job_state(session, job.id, "cancelled", reason="cancelled by request")
     for st in job.stages:
         if st.state in ("queued", "running"):
             st.state = "cancelled"
@@ -81,14 +82,27 @@ def retry_job(session: Session, settings: Settings, job: Job) -> Job:
     if job.state not in ("failed", "cancelled"):
         raise ApiError(409, "conflict", f"job is {job.state}; only failed or cancelled jobs can be retried")
     remaining = [st for st in job.stages if st.state != "succeeded"]
+    if not remaining:
+        raise ApiError(409, "conflict", "every stage of this job already succeeded; start a new job instead")
+    if not repo.restart_job(session, job.id, job.run):
+        raise ApiError(409, "conflict", "the job was restarted by another request")
     for st in remaining:
         st.state, st.reason, st.progress, st.finished_at = "queued", None, 0.0, None
-    job.state, job.reason, job.finished_at = "queued", None, None
-    job.run += 1
     session.commit()
-    enqueue_job(job.id, job.run, [st.name for st in remaining], settings)
     session.refresh(job)
+    _enqueue(session, job, [st.name for st in remaining], settings)
     return job
+
+
+def _enqueue(session: Session, job: Job, stages: list[str], settings: Settings) -> None:
+    try:
+        enqueue_job(job.id, job.run, stages, settings)
+    except Exception as e:  # any broker failure: say so on the job instead of leaving it queued forever
+        repo.set_job_state(session, job.id, "failed", reason=f"could not be queued: broker unreachable "
+                           f"({type(e).__name__}: {e}); retry the job", run=job.run)
+        session.commit()
+        raise ApiError(503, "broker_unavailable", f"job {job.id} was recorded but could not be queued "
+                       f"({type(e).__name__}); retry it once the broker is back") from e
 
 
 def job_public(job: Job, area_name: str) -> JobPublic:

@@ -12,6 +12,7 @@ from pathlib import Path
 from fastapi.concurrency import run_in_threadpool
 
 from api.errors import ApiError
+from storage.blobs import remove_stale_files
 
 
 def spool_dir(home: Path) -> Path:
@@ -20,13 +21,10 @@ def spool_dir(home: Path) -> Path:
     return path
 
 
-def clean_spool(home: Path) -> int:
-    """Remove partial uploads left by a process that died mid-upload (run at start-up)."""
-    removed = 0
-    for p in spool_dir(home).iterdir():
-        p.unlink(missing_ok=True)
-        removed += 1
-    return removed
+def clean_spool(home: Path, older_than_s: float = 3600.0) -> int:
+    """Remove partial uploads left by a process that died mid-upload (run at start-up). Only old ones:
+    another API process sharing this home may be receiving an upload right now."""
+    return remove_stale_files(spool_dir(home), older_than_s)
 
 
 async def spool_upload(stream: AsyncIterator[bytes], home: Path, max_bytes: int) -> tuple[Path, str, int]:

@@ -60,6 +60,11 @@ def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path)
     etag = latest.headers["etag"]
     again = app_client.get("/v1/areas/alpha/bundles/latest", headers={**vh, "If-None-Match": etag})
     assert again.status_code == 304 and again.content == b""
+    for header in (f"W/{etag}", f'"other", {etag}', "*"):
+        assert app_client.get("/v1/areas/alpha/bundles/latest",
+                              headers={**vh, "If-None-Match": header}).status_code == 304, header
+    stale = app_client.get("/v1/areas/alpha/bundles/latest", headers={**vh, "If-None-Match": '"old"'})
+    assert stale.status_code == 200
 
     archive = app_client.get(f"/v1/bundles/{job['bundle_id']}/archive", headers=vh)
     assert archive.status_code == 200
@@ -137,3 +142,9 @@ def test_cancel_stops_a_job(app_client, keys, alpha_logs):
     assert job["state"] == "cancelled" and job["bundle_id"] is None
     again = app_client.post(f"/v1/jobs/{job_id}/cancel", headers=auth(keys["uploader"]))
     assert again.status_code == 409
+    retried = app_client.post(f"/v1/jobs/{job_id}/retry", headers=auth(keys["uploader"]))
+    assert retried.status_code == 202
+    job = wait_job(app_client, keys["uploader"], job_id)
+    assert job["state"] == "succeeded" and job["bundle_id"]
+    done = app_client.post(f"/v1/jobs/{job_id}/retry", headers=auth(keys["uploader"]))
+    assert done.status_code == 409

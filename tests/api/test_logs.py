@@ -79,13 +79,19 @@ def test_bad_logs_are_rejected_with_a_reason_and_change_nothing_else(app_client,
     assert again == row
 
 
-def test_missing_obstacle_channel_names_the_topics_present(app_client, keys, areas, tmp_path):
-    path = straight_line_log(tmp_path / "t.mcap")
+def test_missing_obstacle_channel_names_the_topics_present_and_a_fixed_reupload_validates(
+        app_client, keys, areas, tmp_path):
+    path = straight_line_log(tmp_path / "t.mcap", road_test_id="rt-topics")
     r = app_client.post("/v1/areas/alpha/logs?obstacles_topic=/perception/objects", headers=auth(keys["uploader"]),
                         content=path.read_bytes())
     bad = wait_log(app_client, keys["uploader"], "alpha", r.json()["id"])
     assert bad["status"] == "rejected"
     assert "/perception/objects" in bad["reason"] and "/perception/obstacles" in bad["reason"]
+    # The same bytes again under the right topic: the same log, validated again, now valid.
+    again = _upload(app_client, keys["uploader"], path.read_bytes())
+    assert again.status_code == 200 and again.json()["id"] == bad["id"]
+    fixed = wait_log(app_client, keys["uploader"], "alpha", bad["id"])
+    assert fixed["status"] == "valid" and fixed["topics"]["obstacles"] == "/perception/obstacles"
 
 
 def test_oversize_upload_is_413_and_leaves_no_row(app_client, keys, areas, tmp_path):

@@ -16,12 +16,18 @@ def test_upload_list_and_get_map_versions(app_client, keys, areas):
     r1 = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(SIMPLE_MAP))
     assert r1.status_code == 201, r1.text
     assert r1.json()["source_format"] == "fleetcast-json" and r1.json()["summary"]["lanes"] == 2
-    r2 = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(SIMPLE_MAP))
-    assert r2.json()["version"] == r1.json()["version"] + 1
+    same = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(SIMPLE_MAP))
+    assert same.status_code == 200 and same.json()["version"] == r1.json()["version"]
+    wider = json.loads(json.dumps(SIMPLE_MAP))
+    wider["lanes"][0]["width_m"] = 4.0
+    r2 = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(wider))
+    assert r2.status_code == 201 and r2.json()["version"] == r1.json()["version"] + 1
     versions = [m["version"] for m in app_client.get("/v1/areas/alpha/maps", headers=h).json()]
     assert versions[-2:] == [r1.json()["version"], r2.json()["version"]]
     graph = app_client.get(f"/v1/areas/alpha/maps/{r1.json()['version']}/lane-graph", headers=h).json()
-    assert [lane["id"] for lane in graph["lanes"]] == ["a", "b"]
+    assert [lane["id"] for lane in graph["lanes"]] == ["a", "b"] and graph["lanes"][0]["width_m"] == 3.5
+    graph2 = app_client.get(f"/v1/areas/alpha/maps/{r2.json()['version']}/lane-graph", headers=h).json()
+    assert graph2["lanes"][0]["width_m"] == 4.0
 
 
 def test_bad_map_names_the_offending_element_and_adds_no_version(app_client, keys, areas):

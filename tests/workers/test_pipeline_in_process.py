@@ -1,0 +1,98 @@
+"""Stage tasks called in-process, one by one, against the real SQLite database and local storage:
+this pins down what happens between stages (cancellation, redelivery) without timing games."""
+
+import hashlib
+
+import pytest
+from celery.exceptions import Ignore
+
+from core.pipeline.config import STAGES, job_config
+from tests.support import straight_line_log
+
+
+@pytest.fixture
+def job_id(test_home, tmp_path):
+    from storage.blobs import get_blob_store
+    from storage.db import session_scope
+    from storage.migrate import upgrade_to_head
+    from storage.models import Area, DriveLogRecord, Job, JobStage
+    from storage.settings import get_settings
+
+    upgrade_to_head(get_settings().database_url)
+    store = get_blob_store()
+    with session_scope() as s:
+        area = Area(name=f"inproc-{tmp_path.name[-20:]}".lower(), geofence=[[0, 0], [1, 0], [1, 1]],
+                    origin_lat=0, origin_lon=0)
+        s.add(area)
+        s.flush()
+        ids = []
+        for i in range(2):
+            path = straight_line_log(tmp_path / f"l{i}.mcap", n_tracks=2 + i, road_test_id=f"rt-ip-{i}")
+            sha = hashlib.sha256(path.read_bytes()).hexdigest()
+            store.put_file(f"logs/{area.id}/{sha}.mcap", path)
+            row = DriveLogRecord(area_id=area.id, sha256=sha, size_bytes=path.stat().st_size,
+                                 blob_key=f"logs/{area.id}/{sha}.mcap", status="valid", road_test_id=f"rt-ip-{i}")
+            s.add(row)
+            s.flush()
+            ids.append(row.id)
+        job = Job(area_id=area.id, state="queued", run=1, spec={
+            "train_log_ids": ids[:1], "eval_log_ids": ids[1:], "stages": list(STAGES),
+            "config": job_config(None, None).as_dict()})
+        job.stages = [JobStage(name=n, position=i) for i, n in enumerate(STAGES)]
+        s.add(job)
+        s.flush()
+        return job.id
+
+
+def _job(job_id):
+    from storage import repositories as repo
+    from storage.db import session_scope
+
+    with session_scope() as s:
+        job = repo.job_by_id(s, job_id)
+        return job.state, job.bundle_id, {st.name: st.state for st in job.stages}
+
+
+def test_a_job_cancelled_while_packaging_publishes_no_bundle_and_leaves_no_archive(job_id, monkeypatch):
+    from api.services.jobs import cancel_job
+    from storage import repositories as repo
+    from storage.blobs import get_blob_store
+    from storage.db import session_scope
+    from workers import package
+    from workers.tasks import run_stage
+
+    for name in STAGES[:-1]:
+        run_stage.run(job_id, name, 1, False)
+    with session_scope() as s:
+        area_id = repo.job_by_id(s, job_id).area_id
+    before = get_blob_store().list(f"bundles/{area_id}")
+    build_summary = package._metrics_summary
+
+    def cancel_midway(report):  # the cancel request lands while the archive is being built
+        with session_scope() as s:
+            cancel_job(s, repo.job_by_id(s, job_id))
+        return build_summary(report)
+
+    monkeypatch.setattr(package, "_metrics_summary", cancel_midway)
+    with pytest.raises(Ignore):
+        run_stage.run(job_id, "package", 1, True)
+    state, bundle_id, stages = _job(job_id)
+    assert state == "cancelled" and bundle_id is None
+    assert stages["package"] == "cancelled" and stages["evaluate"] == "succeeded"
+    assert get_blob_store().list(f"bundles/{area_id}") == before
+
+
+def test_redelivered_stages_reuse_their_work_and_one_bundle_is_made(job_id):
+    from storage import repositories as repo
+    from storage.db import session_scope
+    from workers.tasks import run_stage
+
+    for name in STAGES:
+        run_stage.run(job_id, name, 1, name == "package")
+    state, bundle_id, _ = _job(job_id)
+    assert state == "succeeded" and bundle_id
+    with pytest.raises(Ignore):  # a late redelivery of package after the job ended
+        run_stage.run(job_id, "package", 1, True)
+    with session_scope() as s:
+        job = repo.job_by_id(s, job_id)
+        assert [b.id for b in repo.list_bundles(s, job.area_id)] == [bundle_id]
