@@ -195,6 +195,17 @@ def next_bundle_version(session: Session, area_id: str) -> int:
     return (current or 0) + 1
 
 
+def fail_interrupted_jobs(session: Session, reason: str) -> int:
+    """Fail every running stage and its job; returns how many jobs. Only for a start-up where no worker
+    can be running yet (the embedded service owns its only worker)."""
+    stages = list(session.scalars(select(JobStage).where(JobStage.state == "running")))
+    for st in stages:
+        st.state, st.reason, st.finished_at = "failed", reason, utcnow()
+        set_job_state(session, st.job_id, "failed", reason=f"stage {st.name} failed: {reason}",
+                      only_from=("queued", "running"))
+    return len({st.job_id for st in stages})
+
+
 def stale_running_stages(session: Session, older_than: datetime) -> list[JobStage]:
     return list(session.scalars(
         select(JobStage).where(JobStage.state == "running", JobStage.heartbeat_at < older_than)

@@ -18,9 +18,10 @@ console = Console()
 keys_app = typer.Typer(help="Manage API keys (direct database access; run on the server).", no_args_is_help=True)
 
 
-def prepare_service(migrate: bool = True) -> str | None:
-    """Embedded start-up: migrate, clean partial uploads, and create the first admin key once.
-    Returns the new admin key if one was created now."""
+def prepare_service(migrate: bool = True, owns_workers: bool = False) -> str | None:
+    """Start-up: migrate, clean partial uploads, and create the first admin key once. With
+    `owns_workers` (the embedded service, whose worker is the only one), stages left running by a
+    previous stop are failed with a reason so that they can be retried. Returns a new admin key."""
     from api.services.uploads import clean_spool
     from storage.db import session_scope
     from storage.keys import create_key, list_keys
@@ -38,6 +39,14 @@ def prepare_service(migrate: bool = True) -> str | None:
         from storage.blobs import get_blob_store
 
         get_blob_store().clean_temporaries()
+    if owns_workers:
+        from storage.repositories import fail_interrupted_jobs
+
+        with session_scope() as s:
+            n = fail_interrupted_jobs(s, "interrupted: the service stopped while it ran; retry the job")
+        if n:
+            console.print(f"[yellow]{n} job(s) were interrupted by the last stop; they are marked failed "
+                          "and can be retried")
     with session_scope() as s:
         if list_keys(s):
             return None
@@ -66,7 +75,7 @@ def serve(
     import uvicorn
 
     settings = get_settings()
-    token = prepare_service(migrate=migrate)
+    token = prepare_service(migrate=migrate, owns_workers=worker and settings.is_embedded)
     url = f"http://{host}:{port}"
     console.print(f"[bold green]Fleetcast[/bold green] serving at {url}  (docs: {url}/docs)")
     where = settings.storage_dir if settings.storage_backend == "local" else settings.s3_bucket

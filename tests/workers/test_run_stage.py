@@ -52,3 +52,21 @@ def test_the_current_run_claims_runs_and_finishes_the_job(job):
     with pytest.raises(Ignore):  # a redelivery after the job ended changes nothing
         run_stage.run(job, "validate", 2, True)
     assert _stage(job) == ("succeeded", 1, "succeeded")
+
+
+def test_embedded_start_fails_stages_a_previous_stop_interrupted(job):
+    from api.cli.server import prepare_service
+    from storage import repositories as repo
+    from storage.db import session_scope
+    from workers.tasks import run_stage
+
+    with session_scope() as s:
+        repo.claim_stage(s, job, "validate", 3)
+        repo.set_job_state(s, job, "running")
+    prepare_service(migrate=False, owns_workers=True)
+    state, attempts, job_state = _stage(job)
+    assert (state, job_state) == ("failed", "failed")
+    with session_scope() as s:
+        assert "interrupted" in repo.job_by_id(s, job).reason
+    with pytest.raises(Ignore):  # the lost message, should it ever come back, changes nothing
+        run_stage.run(job, "validate", 2, True)
