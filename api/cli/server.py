@@ -58,8 +58,10 @@ def prepare_service(migrate: bool = True, owns_workers: bool = False) -> str | N
     return token
 
 
-def worker_command(queues: str, concurrency: int, loglevel: str = "info") -> list[str]:
-    return [sys.executable, "-m", "celery", "-A", "workers.celery_app:celery_app", "worker",
+def worker_command(queues: str, concurrency: int, loglevel: str = "info", quiet: bool = False) -> list[str]:
+    # --quiet drops Celery's start-up banner, which would bury the embedded service's own output.
+    return [sys.executable, "-m", "celery", "-A", "workers.celery_app:celery_app", *(["--quiet"] if quiet else []),
+            "worker",
             "-Q", queues, "--concurrency", str(concurrency), "--loglevel", loglevel, "--without-gossip",
             "--without-mingle"]
 
@@ -86,7 +88,7 @@ def serve(
         print(token, flush=True)  # plain print: a terminal-width wrap must never split the key
     proc = None
     if worker:
-        proc = subprocess.Popen(worker_command("cpu,gpu", concurrency, "warning"), env=os.environ.copy())
+        proc = subprocess.Popen(worker_command("cpu,gpu", concurrency, "warning", quiet=True), env=os.environ.copy())
     try:
         uvicorn.run("api.app:app", host=host, port=port, log_level="warning")
     finally:
