@@ -121,3 +121,15 @@ def test_unknown_and_out_of_scope_area(app_client, keys, areas):
     assert _upload(app_client, keys["uploader"], b"x", area="nowhere").status_code == 404
     assert _upload(app_client, keys["uploader"], b"x", area="beta").status_code == 404
     assert _upload(app_client, keys["other"], b"x", area="alpha").status_code == 404
+
+
+def test_a_log_written_with_the_plain_mcap_writer_is_accepted_over_http(app_client, keys, areas, tmp_path):
+    frames = [{"timestamp_ns": 5 * 10**9 + k * 10**8,
+               "obstacles": [obstacle_dict("ped-1", 0.1 * k, 2.0, 1.0) | {"type": "pedestrian"},
+                             obstacle_dict("car-7", 20 + 0.8 * k)]} for k in range(50)]
+    path = raw_json_log(tmp_path / "third-party.mcap", frames)
+    r = _upload(app_client, keys["uploader"], path.read_bytes())
+    row = wait_log(app_client, keys["uploader"], "alpha", r.json()["id"])
+    assert row["status"] == "valid", row["reason"]
+    assert row["stats"]["obstacles_by_type"] == {"vehicle": 1, "pedestrian": 1, "bicycle": 0, "unknown": 0}
+    assert row["stats"]["frames"] == 50
