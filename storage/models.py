@@ -109,6 +109,25 @@ class JobStage(Base):
     job: Mapped[Job] = relationship(back_populates="stages")
 
 
+class JobStagePart(Base):
+    """One log's share of a stage that fans out per log (annotate, extract): a Celery chord's header
+    task each. The stage finishes when every part has."""
+
+    __tablename__ = "job_stage_parts"
+    __table_args__ = (UniqueConstraint("job_id", "stage", "log_id"),)
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
+    stage: Mapped[str] = mapped_column(String(32))
+    log_id: Mapped[str] = mapped_column(String(32))
+    state: Mapped[str] = mapped_column(String(16), default="queued")
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    samples: Mapped[int] = mapped_column(BigInteger, default=0)
+    reused: Mapped[bool] = mapped_column(default=False)
+    reason: Mapped[str | None] = mapped_column(Text, default=None)
+    finished_at: Mapped[datetime | None] = mapped_column(default=None)
+
+
 class Bundle(Base):
     __tablename__ = "bundles"
     __table_args__ = (UniqueConstraint("area_id", "version"), UniqueConstraint("job_id"))

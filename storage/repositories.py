@@ -9,7 +9,7 @@ from typing import Any
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
-from storage.models import Area, Bundle, DriveLogRecord, Job, JobStage, MapVersion, utcnow
+from storage.models import Area, Bundle, DriveLogRecord, Job, JobStage, JobStagePart, MapVersion, utcnow
 
 
 # Areas
@@ -92,6 +92,66 @@ def list_jobs(session: Session, area_id: str) -> list[Job]:
 
 def stage(session: Session, job_id: str, name: str) -> JobStage | None:
     return session.scalar(select(JobStage).where(JobStage.job_id == job_id, JobStage.name == name))
+
+
+def start_stage(session: Session, job_id: str, name: str) -> bool:
+    """queued → running for a fanned-out stage; the first of its parts does this, the rest find it running."""
+    now = utcnow()
+    res = session.execute(
+        update(JobStage)
+        .where(JobStage.job_id == job_id, JobStage.name == name, JobStage.state == "queued")
+        .values(state="running", attempts=JobStage.attempts + 1, started_at=now, heartbeat_at=now, reason=None)
+    )
+    return res.rowcount == 1
+
+
+def claim_part(session: Session, job_id: str, stage: str, log_id: str, max_attempts: int) -> bool:
+    res = session.execute(
+        update(JobStagePart)
+        .where(JobStagePart.job_id == job_id, JobStagePart.stage == stage, JobStagePart.log_id == log_id,
+               JobStagePart.state.in_(("queued", "running")), JobStagePart.attempts < max_attempts)
+        .values(state="running", attempts=JobStagePart.attempts + 1, reason=None)
+    )
+    return res.rowcount == 1
+
+
+def part(session: Session, job_id: str, stage: str, log_id: str) -> JobStagePart | None:
+    return session.scalar(select(JobStagePart).where(
+        JobStagePart.job_id == job_id, JobStagePart.stage == stage, JobStagePart.log_id == log_id))
+
+
+def finish_part(session: Session, job_id: str, stage: str, log_id: str, state: str, *, samples: int = 0,
+                reused: bool = False, reason: str | None = None) -> None:
+    session.execute(
+        update(JobStagePart)
+        .where(JobStagePart.job_id == job_id, JobStagePart.stage == stage, JobStagePart.log_id == log_id)
+        .values(state=state, samples=samples, reused=reused, reason=reason, finished_at=utcnow())
+    )
+
+
+def parts_summary(session: Session, job_id: str, stage: str) -> dict[str, int]:
+    """Counts of a fanned-out stage's parts: total, succeeded, reused, and the samples they produced."""
+    rows = session.execute(
+        select(JobStagePart.state, JobStagePart.reused, func.count(), func.coalesce(func.sum(JobStagePart.samples), 0))
+        .where(JobStagePart.job_id == job_id, JobStagePart.stage == stage)
+        .group_by(JobStagePart.state, JobStagePart.reused)
+    ).all()
+    out = {"total": 0, "succeeded": 0, "reused": 0, "samples": 0}
+    for state, reused, count, samples in rows:
+        out["total"] += count
+        if state == "succeeded":
+            out["succeeded"] += count
+            out["samples"] += int(samples)
+            out["reused"] += count if reused else 0
+    return out
+
+
+def reset_unfinished_parts(session: Session, job_id: str) -> None:
+    session.execute(
+        update(JobStagePart)
+        .where(JobStagePart.job_id == job_id, JobStagePart.state != "succeeded")
+        .values(state="queued", attempts=0, reason=None)
+    )
 
 
 def claim_stage(session: Session, job_id: str, name: str, max_attempts: int) -> bool:

@@ -37,6 +37,12 @@ def make_celery(settings: Settings) -> Celery:
         # timeout (a fetched message is hidden until acked). A busy timeout rides out SQLite locks.
         app.conf.broker_transport_options = {"connect_args": {"timeout": 30}}
         app.conf.broker_pool_limit = 1
+        # The transport polls its tables (1 s by default) and has no option for it that would not also
+        # reach create_engine(); a chord-heavy job waits on several polls per stage, so poll faster.
+        from kombu.transport import sqlalchemy as kombu_sqla
+
+        kombu_sqla.Transport.polling_interval = 0.1
+        app.conf.result_chord_retry_interval = 0.2
     else:
         app.conf.broker_transport_options = {"visibility_timeout": settings.broker_visibility_timeout_s}
         app.conf.result_backend_transport_options = {"visibility_timeout": settings.broker_visibility_timeout_s}

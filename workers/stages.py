@@ -107,35 +107,38 @@ def stage_validate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     return None, {"train_logs": len(ctx.train_logs), "eval_logs": len(ctx.eval_logs)}
 
 
-def _per_log_tables(
-    ctx: StageContext, subkey: str, hasher: Callable[[StageContext, LogRef], str],
-    build: Callable[[str, Any], FeatureTable], counter: str,
-) -> tuple[str, dict[str, Any]]:
-    total = 0
-    reused = 0
-    logs = ctx.all_logs
-    for i, log in enumerate(logs):
-        h = hasher(ctx, log)
-        if ctx.features.has(subkey, log.sha256, h):
-            reused += 1
-            total += len(ctx.features.get(subkey, log.sha256, h))
-        else:
-            table = build(log.road_test_id, _tracks(ctx, log))
-            ctx.features.put(subkey, log.sha256, h, table)
-            total += len(table)
-        ctx.progress((i + 1) / len(logs), {"logs_done": i + 1, "logs_total": len(logs), counter: total,
-                                           "logs_reused": reused})
-    return f"{ctx.features.prefix}/{subkey}/", {"logs_done": len(logs), counter: total, "logs_reused": reused}
+@dataclass(frozen=True, slots=True)
+class PerLogStage:
+    """A stage that computes one feature-store table per log; it fans out as one task per log."""
+
+    subkey: str
+    hasher: Callable[[StageContext, LogRef], str]
+    build: Callable[[StageContext, str, Any], FeatureTable]
+    counter: str
 
 
-def stage_annotate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    return _per_log_tables(ctx, "labels", _hash_annotate,
-                           lambda rid, tracks: annotate_tracks(rid, tracks, ctx.cfg.annotate), "samples_annotated")
+PER_LOG_STAGES: dict[str, PerLogStage] = {
+    "annotate": PerLogStage("labels", _hash_annotate,
+                            lambda ctx, rid, tracks: annotate_tracks(rid, tracks, ctx.cfg.annotate),
+                            "samples_annotated"),
+    "extract": PerLogStage("history", _hash_history,
+                           lambda ctx, rid, tracks: extract_history(rid, tracks, ctx.cfg.history),
+                           "samples_extracted"),
+}
 
 
-def stage_extract(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    return _per_log_tables(ctx, "history", _hash_history,
-                           lambda rid, tracks: extract_history(rid, tracks, ctx.cfg.history), "samples_extracted")
+def run_log_part(ctx: StageContext, stage: str, log_id: str) -> tuple[int, bool]:
+    """One log's table of a per-log stage; returns (samples, reused). A finished table is reused."""
+    spec = PER_LOG_STAGES[stage]
+    log = next((r for r in ctx.all_logs if r.id == log_id), None)
+    if log is None:
+        raise ConfigError("log is not part of the job", job=ctx.job_id, log=log_id)
+    h = spec.hasher(ctx, log)
+    if ctx.features.has(spec.subkey, log.sha256, h):
+        return len(ctx.features.get(spec.subkey, log.sha256, h)), True
+    table = spec.build(ctx, log.road_test_id, _tracks(ctx, log))
+    ctx.features.put(spec.subkey, log.sha256, h, table)
+    return len(table), False
 
 
 def _windows(ctx: StageContext, logs: list[LogRef]):  # noqa: ANN202
@@ -208,8 +211,6 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
 
 STAGE_FUNCTIONS: dict[str, Callable[[StageContext], tuple[str | None, dict[str, Any]]]] = {
     "validate": stage_validate,
-    "annotate": stage_annotate,
-    "extract": stage_extract,
     "train": stage_train,
     "tune": stage_tune,
     "evaluate": stage_evaluate,

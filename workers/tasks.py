@@ -18,7 +18,7 @@ from storage.settings import get_settings
 from workers.celery_app import celery_app
 from workers.package import stage_package
 from workers.progress import JobCancelled
-from workers.stages import STAGE_FUNCTIONS, load_context
+from workers.stages import PER_LOG_STAGES, STAGE_FUNCTIONS, load_context, run_log_part
 
 log = logging.getLogger("fleetcast.workers")
 
@@ -120,3 +120,83 @@ def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
             repo.set_job_state(s, job_id, "succeeded", only_from=("running",), run=run)
     if not finished:
         raise Ignore()  # cancelled or superseded meanwhile: the chain stops here
+
+
+def _live(s, job_id: str, run: int):  # noqa: ANN001, ANN202 - session, Job | None
+    job = repo.job_by_id(s, job_id)
+    if job is None or job.run != run or job.state not in ("queued", "running"):
+        return None
+    return job
+
+
+@celery_app.task(name="fleetcast.run_stage_part", acks_late=True, reject_on_worker_lost=True, ignore_result=False)
+def run_stage_part(job_id: str, stage: str, run: int, log_id: str) -> str:
+    """One log's share of a fanned-out stage (a chord header task). Returns "done", "skipped" or
+    "failed" (its result feeds the chord, so it must never raise Ignore: the chord would wait forever)."""
+    max_attempts = get_settings().stage_max_attempts
+    with session_scope() as s:
+        if _live(s, job_id, run) is None:
+            return "skipped"
+        current = repo.part(s, job_id, stage, log_id)
+        if current is not None and current.state == "succeeded":
+            return "done"  # redelivered after it finished
+        repo.start_stage(s, job_id, stage)
+        repo.set_job_state(s, job_id, "running", only_from=("queued",), run=run)
+        claimed = repo.claim_part(s, job_id, stage, log_id, max_attempts)
+    if not claimed:
+        _fail(job_id, stage, run, "failed", f"log {log_id}: gave up after {max_attempts} attempts: the worker "
+                                            "running it was lost each time (killed, out of memory?)")
+        return "failed"
+    try:
+        ctx = load_context(job_id, stage, run, get_blob_store())
+        samples, reused = run_log_part(ctx, stage, log_id)
+    except JobCancelled:
+        return "skipped"
+    except SoftTimeLimitExceeded:
+        return _part_failed(job_id, stage, run, log_id, "stage exceeded its time limit")
+    except FleetcastError as e:
+        return _part_failed(job_id, stage, run, log_id, str(e))
+    except Exception as e:
+        log.exception("part %s/%s of job %s crashed", stage, log_id, job_id)
+        return _part_failed(job_id, stage, run, log_id, f"internal error: {type(e).__name__}: {e}")
+    with session_scope() as s:
+        repo.finish_part(s, job_id, stage, log_id, "succeeded", samples=samples, reused=reused)
+        _record_parts_progress(s, job_id, stage)
+    return "done"
+
+
+def _part_failed(job_id: str, stage: str, run: int, log_id: str, reason: str) -> str:
+    with session_scope() as s:
+        repo.finish_part(s, job_id, stage, log_id, "failed", reason=reason)
+    _fail(job_id, stage, run, "failed", f"log {log_id}: {reason}")
+    return "failed"
+
+
+def _parts_counters(s, job_id: str, stage: str) -> tuple[float, dict]:  # noqa: ANN001
+    summary = repo.parts_summary(s, job_id, stage)
+    counters = {"logs_done": summary["succeeded"], "logs_total": summary["total"],
+                PER_LOG_STAGES[stage].counter: summary["samples"], "logs_reused": summary["reused"]}
+    return summary["succeeded"] / max(1, summary["total"]), counters
+
+
+def _record_parts_progress(s, job_id: str, stage: str) -> None:  # noqa: ANN001
+    # Recomputed from the parts table by each part, so concurrent parts never lose each other's counts.
+    fraction, counters = _parts_counters(s, job_id, stage)
+    repo.set_stage_progress(s, job_id, stage, fraction, counters)
+
+
+@celery_app.task(name="fleetcast.finish_stage_parts", acks_late=True, reject_on_worker_lost=True)
+def finish_stage_parts(results: list[str], job_id: str, stage: str, run: int, last: bool = False) -> None:
+    """The chord body: the stage succeeds once every part has; otherwise the chain stops here."""
+    if any(r != "done" for r in results):
+        raise Ignore()  # a part failed (recorded on the job) or the job was cancelled
+    with session_scope() as s:
+        if _live(s, job_id, run) is None:
+            raise Ignore()
+        _, counters = _parts_counters(s, job_id, stage)
+        finished = repo.finish_stage(s, job_id, stage, "succeeded", run, counters=counters,
+                                     output_key=f"features/{PER_LOG_STAGES[stage].subkey}/")
+        if finished and last:
+            repo.set_job_state(s, job_id, "succeeded", only_from=("running",), run=run)
+    if not finished:
+        raise Ignore()

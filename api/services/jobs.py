@@ -11,9 +11,10 @@ from api.errors import ApiError
 from api.schemas import JobCreate, JobPublic, StagePublic
 from core.pipeline.config import STAGES, job_config
 from storage import repositories as repo
-from storage.models import Area, Job, JobStage
+from storage.models import Area, Job, JobStage, JobStagePart
 from storage.settings import Settings
 from workers.pipeline import enqueue_job
+from workers.stages import PER_LOG_STAGES
 
 
 def _split(session: Session, area: Area, body: JobCreate) -> tuple[list[str], list[str]]:
@@ -60,6 +61,9 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     })
     job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
     session.add(job)
+    session.flush()
+    session.add_all(JobStagePart(job_id=job.id, stage=name, log_id=log_id)
+                    for name in stages if name in PER_LOG_STAGES for log_id in train_ids + eval_ids)
     session.commit()
     _enqueue(session, job, stages, settings)
     return job
@@ -88,6 +92,7 @@ def retry_job(session: Session, settings: Settings, job: Job) -> Job:
         raise ApiError(409, "conflict", "the job was restarted by another request")
     for st in remaining:
         st.state, st.reason, st.progress, st.finished_at = "queued", None, 0.0, None
+    repo.reset_unfinished_parts(session, job.id)
     session.commit()
     session.refresh(job)
     _enqueue(session, job, [st.name for st in remaining], settings)
@@ -96,7 +101,7 @@ def retry_job(session: Session, settings: Settings, job: Job) -> Job:
 
 def _enqueue(session: Session, job: Job, stages: list[str], settings: Settings) -> None:
     try:
-        enqueue_job(job.id, job.run, stages, settings)
+        enqueue_job(job.id, job.run, stages, job.spec["train_log_ids"] + job.spec["eval_log_ids"], settings)
     except Exception as e:  # any broker failure: say so on the job instead of leaving it queued forever
         repo.set_job_state(session, job.id, "failed", reason=f"could not be queued: broker unreachable "
                            f"({type(e).__name__}: {e}); retry the job", run=job.run)

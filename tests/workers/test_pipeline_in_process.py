@@ -8,6 +8,7 @@ from celery.exceptions import Ignore
 
 from core.pipeline.config import STAGES, job_config
 from tests.support import straight_line_log
+from workers.stages import PER_LOG_STAGES
 
 
 @pytest.fixture
@@ -15,7 +16,7 @@ def job_id(test_home, tmp_path):
     from storage.blobs import get_blob_store
     from storage.db import session_scope
     from storage.migrate import upgrade_to_head
-    from storage.models import Area, DriveLogRecord, Job, JobStage
+    from storage.models import Area, DriveLogRecord, Job, JobStage, JobStagePart
     from storage.settings import get_settings
 
     upgrade_to_head(get_settings().database_url)
@@ -41,7 +42,24 @@ def job_id(test_home, tmp_path):
         job.stages = [JobStage(name=n, position=i) for i, n in enumerate(STAGES)]
         s.add(job)
         s.flush()
+        s.add_all(JobStagePart(job_id=job.id, stage=n, log_id=i) for n in PER_LOG_STAGES for i in ids)
         return job.id
+
+
+def run_in_process(job_id, stage, last=False):
+    """What the Celery canvas does for one stage, called directly: per-log stages run each part, then
+    the chord body."""
+    from storage import repositories as repo
+    from storage.db import session_scope
+    from workers.tasks import finish_stage_parts, run_stage, run_stage_part
+
+    if stage in PER_LOG_STAGES:
+        with session_scope() as s:
+            job = repo.job_by_id(s, job_id)
+            log_ids = job.spec["train_log_ids"] + job.spec["eval_log_ids"]
+        results = [run_stage_part.run(job_id, stage, 1, log_id) for log_id in log_ids]
+        return finish_stage_parts.run(results, job_id, stage, 1, last)
+    return run_stage.run(job_id, stage, 1, last)
 
 
 def _job(job_id):
@@ -62,7 +80,7 @@ def test_a_job_cancelled_while_packaging_publishes_no_bundle_and_leaves_no_archi
     from workers.tasks import run_stage
 
     for name in STAGES[:-1]:
-        run_stage.run(job_id, name, 1, False)
+        run_in_process(job_id, name)
     with session_scope() as s:
         area_id = repo.job_by_id(s, job_id).area_id
     before = get_blob_store().list(f"bundles/{area_id}")
@@ -88,7 +106,7 @@ def test_redelivered_stages_reuse_their_work_and_one_bundle_is_made(job_id):
     from workers.tasks import run_stage
 
     for name in STAGES:
-        run_stage.run(job_id, name, 1, name == "package")
+        run_in_process(job_id, name, name == "package")
     state, bundle_id, _ = _job(job_id)
     assert state == "succeeded" and bundle_id
     with pytest.raises(Ignore):  # a late redelivery of package after the job ended
@@ -96,3 +114,27 @@ def test_redelivered_stages_reuse_their_work_and_one_bundle_is_made(job_id):
     with session_scope() as s:
         job = repo.job_by_id(s, job_id)
         assert [b.id for b in repo.list_bundles(s, job.area_id)] == [bundle_id]
+
+
+def test_parts_of_a_fanned_out_stage_add_up_and_the_stage_waits_for_all(job_id):
+    from storage import repositories as repo
+    from storage.db import session_scope
+    from workers.tasks import finish_stage_parts, run_stage_part
+
+    run_in_process(job_id, "validate")
+    with session_scope() as s:
+        job = repo.job_by_id(s, job_id)
+        first, second = job.spec["train_log_ids"] + job.spec["eval_log_ids"]
+    assert run_stage_part.run(job_id, "annotate", 1, first) == "done"
+    with session_scope() as s:
+        st = repo.stage(s, job_id, "annotate")
+        assert st.state == "running" and st.progress == 0.5 and st.counters["logs_done"] == 1
+    with pytest.raises(Ignore):  # the chord body with a part not done does not close the stage
+        finish_stage_parts.run(["done", "skipped"], job_id, "annotate", 1, False)
+    assert run_stage_part.run(job_id, "annotate", 1, second) == "done"
+    assert run_stage_part.run(job_id, "annotate", 1, second) == "done"  # a redelivery reuses the work
+    finish_stage_parts.run(["done", "done"], job_id, "annotate", 1, False)
+    with session_scope() as s:
+        st = repo.stage(s, job_id, "annotate")
+        assert st.state == "succeeded" and st.attempts == 1
+        assert st.counters["samples_annotated"] == (2 + 3) * 120 and st.counters["logs_total"] == 2

@@ -2,7 +2,7 @@
 
 Revision ID: 0001
 Revises:
-Create Date: 2026-12-12 08:40:29.942558
+Create Date: 2026-12-12 09:13:19.381973
 """
 
 import sqlalchemy as sa
@@ -118,6 +118,24 @@ def upgrade() -> None:
     with op.batch_alter_table('map_versions', schema=None) as batch_op:
         batch_op.create_index(batch_op.f('ix_map_versions_area_id'), ['area_id'], unique=False)
 
+    op.create_table('job_stage_parts',
+    sa.Column('id', sa.String(length=32), nullable=False),
+    sa.Column('job_id', sa.String(length=32), nullable=False),
+    sa.Column('stage', sa.String(length=32), nullable=False),
+    sa.Column('log_id', sa.String(length=32), nullable=False),
+    sa.Column('state', sa.String(length=16), nullable=False),
+    sa.Column('attempts', sa.Integer(), nullable=False),
+    sa.Column('samples', sa.BigInteger(), nullable=False),
+    sa.Column('reused', sa.Boolean(), nullable=False),
+    sa.Column('reason', sa.Text(), nullable=True),
+    sa.Column('finished_at', sa.DateTime(timezone=True), nullable=True),
+    sa.ForeignKeyConstraint(['job_id'], ['jobs.id'], ),
+    sa.PrimaryKeyConstraint('id'),
+    sa.UniqueConstraint('job_id', 'stage', 'log_id')
+    )
+    with op.batch_alter_table('job_stage_parts', schema=None) as batch_op:
+        batch_op.create_index(batch_op.f('ix_job_stage_parts_job_id'), ['job_id'], unique=False)
+
     op.create_table('job_stages',
     sa.Column('id', sa.String(length=32), nullable=False),
     sa.Column('job_id', sa.String(length=32), nullable=False),
@@ -148,6 +166,10 @@ def downgrade() -> None:
         batch_op.drop_index(batch_op.f('ix_job_stages_job_id'))
 
     op.drop_table('job_stages')
+    with op.batch_alter_table('job_stage_parts', schema=None) as batch_op:
+        batch_op.drop_index(batch_op.f('ix_job_stage_parts_job_id'))
+
+    op.drop_table('job_stage_parts')
     with op.batch_alter_table('map_versions', schema=None) as batch_op:
         batch_op.drop_index(batch_op.f('ix_map_versions_area_id'))
 
