@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from fastjsonschema import JsonSchemaValueException
@@ -50,14 +51,34 @@ _SCALAR_NAMES = {
 }
 
 
+@dataclass(frozen=True, slots=True)
+class ChannelDecoder:
+    decode: Decoder
+    encoding: str  # "json" or "protobuf"
+    # The message type the channel's embedded FileDescriptorSet defines (protobuf channels only): the
+    # columnar reader decodes the wire format itself only where this is the canonical type.
+    descriptor: Descriptor | None = None
+
+
 def make_decoder(
     kind: MessageKind, message_encoding: str, schema: Schema | None, max_obstacles: int
 ) -> Decoder:
     """The decoder for one channel; raises ContractError when its encoding or schema is unusable."""
-    for factory in (_JsonFactory(kind, max_obstacles), _ProtobufFactory(kind, max_obstacles)):
-        decoder = factory.decoder_for(message_encoding, schema)
-        if decoder is not None:
-            return decoder
+    return channel_decoder(kind, message_encoding, schema, max_obstacles).decode
+
+
+def channel_decoder(
+    kind: MessageKind, message_encoding: str, schema: Schema | None, max_obstacles: int
+) -> ChannelDecoder:
+    """make_decoder's decoder with what it was built from."""
+    json_factory = _JsonFactory(kind, max_obstacles)
+    decoder = json_factory.decoder_for(message_encoding, schema)
+    if decoder is not None:
+        return ChannelDecoder(decoder, "json")
+    protobuf_factory = _ProtobufFactory(kind, max_obstacles)
+    decoder = protobuf_factory.decoder_for(message_encoding, schema)
+    if decoder is not None:
+        return ChannelDecoder(decoder, "protobuf", protobuf_factory.descriptor)
     raise ContractError(
         f"unsupported message encoding {message_encoding!r}"
         f" (schema encoding {schema.encoding if schema else 'none'!r});"
@@ -111,6 +132,7 @@ class _ProtobufFactory(DecoderFactory):
     def __init__(self, kind: MessageKind, max_obstacles: int) -> None:
         self._kind = kind
         self._max_obstacles = max_obstacles
+        self.descriptor: Descriptor | None = None  # set by decoder_for
 
     def decoder_for(self, message_encoding: str, schema: Schema | None) -> Decoder | None:
         if message_encoding != "protobuf":
@@ -133,6 +155,7 @@ class _ProtobufFactory(DecoderFactory):
                 f" from its FileDescriptorSet: {exc}"
             ) from exc
         _check_compatible(descriptor, message_class(self._kind).DESCRIPTOR, "")
+        self.descriptor = descriptor
         kind, max_obstacles = self._kind, self._max_obstacles
         if kind is MessageKind.FRAME:
             type_map = _type_map(descriptor)

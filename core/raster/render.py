@@ -14,7 +14,7 @@ import numpy as np
 
 from core.raster.agents import AgentsAtTime
 from core.raster.config import RasterConfig
-from core.raster.drawing import SHIFT, fixed_point
+from core.raster.drawing import SHIFT
 from core.raster.errors import RasterError
 from core.raster.static_layer import StaticLayer
 from core.raster.transforms import opencv_matrix, raster_from_world
@@ -79,71 +79,75 @@ def draw_agents(
     n, steps = agents.valid.shape
     if n == 0:
         return
-    corners_m = _box_corners(agents)  # (A, H, 4, 2)
-    m = opencv_matrix(world_to_raster)
-    uv = corners_m @ m[:2, :2].T + m[:2, 2]
+    u, v = _box_pixels(agents, opencv_matrix(world_to_raster))
     size = image.shape[0]
-    lo, hi = uv.min(axis=2), uv.max(axis=2)
-    visible = (agents.valid & np.all(np.isfinite(uv), axis=(2, 3))
-               & np.all(hi >= -1.0, axis=2) & np.all(lo <= size, axis=2))
+    with np.errstate(invalid="ignore"):
+        visible = (agents.valid & (u.max(axis=2) >= -1.0) & (u.min(axis=2) <= size)
+                   & (v.max(axis=2) >= -1.0) & (v.min(axis=2) <= size))
     if not visible.any():
         return
+    # Only visible boxes reach the fixed-point conversion, so no far-away agent can overflow int32.
+    fixed = np.rint(np.stack([np.where(visible[..., None], u, 0.0), np.where(visible[..., None], v, 0.0)],
+                             axis=-1) * (1 << SHIFT)).astype(np.int32)  # (A, H, 4, 2)
+    drawn = visible.copy()
+    # A box identical to the same agent's next one is covered by it entirely (a stopped car): skip it.
+    drawn[:, :-1] &= ~(visible[:, 1:] & np.all(fixed[:, :-1] == fixed[:, 1:], axis=(2, 3)))
     is_other = np.ones(n, dtype=bool)
     if target_index is not None:
         is_other[target_index] = False
-    others = visible & is_other[:, None]
-    overlapping = _overlapping(uv, others)
-    fixed = fixed_point(corners_m, m)
-    scale = history_brightness(config)
+    others = drawn & is_other[:, None]
+    near = _boxes_meet(u, v, others)
+    yellow, red = _step_colours(config)
     for k in range(steps):
-        colour = tuple(round(c * scale[k]) for c in config.agent_bgr)
-        batch = others[:, k] & ~overlapping[:, k]
-        if batch.any():
-            # One call for all agents of this sample; overlapping boxes are left out of it because one
-            # fillPoly fills overlaps even-odd (as holes).
-            cv2.fillPoly(image, fixed[batch, k], colour, cv2.LINE_8, SHIFT)
-        for a in np.flatnonzero(others[:, k] & overlapping[:, k]):
-            cv2.fillConvexPoly(image, fixed[a, k], colour, cv2.LINE_8, SHIFT)
-        if target_index is not None and visible[target_index, k]:
-            red = tuple(round(c * scale[k]) for c in config.target_bgr)
-            cv2.fillConvexPoly(image, fixed[target_index, k], red, cv2.LINE_8, SHIFT)
+        batch = np.flatnonzero(others[:, k])
+        if len(batch):
+            cv2.fillPoly(image, fixed[batch, k], yellow[k], cv2.LINE_8, SHIFT)
+            # One fillPoly call fills where its polygons overlap even-odd, as holes. Drawing each box
+            # that may overlap another (their pixel bounding boxes meet) once more on its own fills them.
+            for a in batch[near[batch, k]]:
+                cv2.fillConvexPoly(image, fixed[a, k], yellow[k], cv2.LINE_8, SHIFT)
+        if target_index is not None and drawn[target_index, k]:
+            cv2.fillConvexPoly(image, fixed[target_index, k], red[k], cv2.LINE_8, SHIFT)
 
 
-def _box_corners(agents: AgentsAtTime) -> np.ndarray:
-    half_l, half_w = agents.length / 2.0, agents.width / 2.0
+def _box_pixels(agents: AgentsAtTime, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Corner pixel coordinates u, v (A, H, 4) of every box.
+
+    Written out element-wise: numpy's stacked matmul over thousands of 2 x 2 products costs more than
+    the drawing."""
+    half_l, half_w = (agents.length / 2.0)[:, None, None], (agents.width / 2.0)[:, None, None]
     # Front-left, front-right, rear-right, rear-left in the agent's frame: a convex ring.
-    along = np.stack([half_l, half_l, -half_l, -half_l], axis=1)[:, None, :]  # (A, 1, 4)
-    left = np.stack([half_w, -half_w, -half_w, half_w], axis=1)[:, None, :]
-    c, s = np.cos(agents.heading)[..., None], np.sin(agents.heading)[..., None]  # (A, H, 1)
-    x = agents.xy[..., 0:1] + along * c - left * s
-    y = agents.xy[..., 1:2] + along * s + left * c
-    return np.stack([x, y], axis=-1)
+    along = half_l * np.array([1.0, 1.0, -1.0, -1.0])
+    left = half_w * np.array([1.0, -1.0, -1.0, 1.0])
+    c, s = np.cos(agents.heading)[..., None], np.sin(agents.heading)[..., None]
+    dx, dy = along * c - left * s, along * s + left * c
+    x, y = agents.xy[..., 0], agents.xy[..., 1]
+    cu = m[0, 0] * x + m[0, 1] * y + m[0, 2]
+    cv = m[1, 0] * x + m[1, 1] * y + m[1, 2]
+    u = cu[..., None] + m[0, 0] * dx + m[0, 1] * dy
+    v = cv[..., None] + m[1, 0] * dx + m[1, 1] * dy
+    return u, v
 
 
-def _overlapping(uv: np.ndarray, drawn: np.ndarray) -> np.ndarray:
-    """(A, H): the box overlaps (or touches) another drawn box of the same sample. Bounding circles
-    first, then the separating-axis test on the few pairs whose circles meet."""
-    n, steps = drawn.shape
-    out = np.zeros((n, steps), dtype=bool)
+def _boxes_meet(u: np.ndarray, v: np.ndarray, drawn: np.ndarray) -> np.ndarray:
+    """(A, H): the box's axis-aligned pixel bounds meet those of another box drawn at the same sample.
+    A superset of the boxes that overlap; in a heading-up crop cars in neighbouring lanes mostly stay
+    apart, which bounding circles would not."""
+    n = len(u)
     if n < 2:
-        return out
-    centre = uv.mean(axis=2)  # (A, H, 2)
-    radius = np.linalg.norm(uv - centre[:, :, None, :], axis=3).max(axis=2)  # (A, H)
-    dist = np.linalg.norm(centre[:, None] - centre[None, :], axis=3)  # (A, A, H)
-    meet = (dist <= radius[:, None] + radius[None, :]) & drawn[:, None] & drawn[None, :]
-    i, j, k = np.nonzero(np.triu(np.ones((n, n), dtype=bool), 1)[:, :, None] & meet)
-    if len(i) == 0:
-        return out
-    p, q = uv[i, k], uv[j, k]  # (P, 4, 2)
-    edges = np.concatenate([p[:, 1:3] - p[:, 0:2], q[:, 1:3] - q[:, 0:2]], axis=1)  # (P, 4, 2)
-    axes = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
-    proj_p = np.einsum("pac,pkc->pak", axes, p)
-    proj_q = np.einsum("pac,pkc->pak", axes, q)
-    separated = (proj_p.max(axis=2) < proj_q.min(axis=2)) | (proj_q.max(axis=2) < proj_p.min(axis=2))
-    hit = ~separated.any(axis=1)
-    out[i[hit], k[hit]] = True
-    out[j[hit], k[hit]] = True
-    return out
+        return np.zeros(drawn.shape, dtype=bool)
+    u0, u1, v0, v1 = u.min(axis=2), u.max(axis=2), v.min(axis=2), v.max(axis=2)  # (A, H)
+    meet = ((u0[:, None] <= u1[None]) & (u0[None] <= u1[:, None]) & (v0[:, None] <= v1[None])
+            & (v0[None] <= v1[:, None]) & drawn[:, None] & drawn[None])  # (A, A, H)
+    meet[np.arange(n), np.arange(n)] = False
+    return meet.any(axis=1)
+
+
+@lru_cache(maxsize=32)
+def _step_colours(config: RasterConfig) -> tuple[list[tuple[int, ...]], list[tuple[int, ...]]]:
+    scale = history_brightness(config)
+    return ([tuple(round(c * f) for c in config.agent_bgr) for f in scale],
+            [tuple(round(c * f) for c in config.target_bgr) for f in scale])
 
 
 @lru_cache(maxsize=32)

@@ -16,9 +16,9 @@ from core.errors import ConfigError
 from core.logs.writer import write_log
 from core.maps.json_format import dump_lane_graph_json
 from core.sim.demo_map import demo_map
-from core.sim.scenario import simulate
+from core.sim.scenario import simulate, simulate_with_truth
 
-__all__ = ["demo_map", "generate_demo_area", "log_seed", "simulate"]
+__all__ = ["demo_map", "generate_demo_area", "log_seed", "simulate", "simulate_with_truth"]
 
 _ENCODINGS = ("json", "protobuf", "mixed")
 

@@ -36,9 +36,11 @@ from core.sim.agents import (
     vehicle_track,
 )
 from core.sim.demo_map import DemoLayout, demo_layout
+from core.sim.parked import place_parked
 from core.sim.pedestrians import PedestrianConfig, pedestrian_track, plan_pedestrian
 from core.sim.profiles import DT_S
 from core.sim.tracks import Track, tracks_overlap
+from core.sim.truth import EGO, PARKED, PEDESTRIAN, AgentTruth, plain_truth, vehicle_truth
 
 # An arbitrary fixed epoch (2023-11-14T22:13:20Z); each seed starts on its own day (seeds cycle over ten
 # years), so logs of different seeds do not share timestamps.
@@ -71,6 +73,16 @@ class ScenarioConfig:
     retry_delay_s: float = 1.5
     max_attempts: int = 12
     perception_range_m: float | None = None  # None: everything on the map is perceived
+    # Vehicles standing on a lane for the whole log. Placed after everyone else, so the default of none
+    # leaves every other draw, and therefore every earlier log, unchanged.
+    parked_vehicles: int = 0
+
+
+@dataclass(slots=True)
+class SimResult:
+    log: DriveLog
+    truth: dict[str, AgentTruth]  # by track id, every perceived obstacle's (and unseen agents')
+    ego: AgentTruth
 
 
 def simulate(
@@ -81,6 +93,19 @@ def simulate(
     area: str = "demo",
     config: ScenarioConfig = ScenarioConfig(),
 ) -> DriveLog:
+    return simulate_with_truth(seed, duration_s, n_vehicles, n_pedestrians, area, config).log
+
+
+def simulate_with_truth(
+    seed: int,
+    duration_s: float = 60.0,
+    n_vehicles: int = 20,
+    n_pedestrians: int = 6,
+    area: str = "demo",
+    config: ScenarioConfig = ScenarioConfig(),
+) -> SimResult:
+    """The log `simulate` returns for these arguments, with each agent's ground truth
+    (core.sim.truth): route, manoeuvre, junction exit, lane change and noise-free motion."""
     if area != "demo":
         raise ConfigError("only the 'demo' area can be simulated", area=area)
     if not (duration_s > 0 and n_vehicles >= 0 and n_pedestrians >= 0):
@@ -94,14 +119,24 @@ def simulate(
     layout = demo_layout()
     n_steps = int(round(duration_s / DT_S))
     ego = ego_track(layout, rng, duration_s, config.ego, config.vehicles.limits, config.vehicles.junction_speed_mps)
-    placed = _place_vehicles(layout, rng, duration_s, n_vehicles, [ego], config)
+    truth: dict[str, AgentTruth] = {}
+    placed = _place_vehicles(layout, rng, duration_s, n_vehicles, [ego], config, truth)
     placed = _place_pedestrians(layout, rng, duration_s, n_pedestrians, placed, config, first_id=100 + n_vehicles)
+    if config.parked_vehicles > 0:
+        first_id = 100 + n_vehicles + n_pedestrians
+        parked = place_parked(layout, rng, config.parked_vehicles, n_steps, placed, config.vehicles, first_id)
+        truth.update((t.track_id, plain_truth(t, PARKED)) for t in parked)
+        placed = placed + parked
+    for t in placed:
+        if t.type is ObstacleType.PEDESTRIAN:
+            truth[t.track_id] = plain_truth(t, PEDESTRIAN)
     others = [t for t in placed if t is not ego]
     t0_ns = BASE_EPOCH_NS + (seed % 3650) * _DAY_NS
     frames = _perceive(others, ego, n_steps, t0_ns, rng, config)
     poses, plans = _ego_messages(ego, n_steps, t0_ns, rng, config)
     meta = LogMetadata(road_test_id=f"sim-{area}-{seed}", vehicle_id="sim-ego", area=area)
-    return DriveLog(frames=frames, metadata=meta, ego_poses=poses, plans=plans)
+    log = DriveLog(frames=frames, metadata=meta, ego_poses=poses, plans=plans)
+    return SimResult(log, truth, plain_truth(ego, EGO))
 
 
 def _entry_times(rng: np.random.Generator, n: int, window: tuple[float, float], duration_s: float) -> np.ndarray:
@@ -119,7 +154,9 @@ def _place_vehicles(
     n: int,
     placed: list[Track],
     cfg: ScenarioConfig,
+    truth: dict[str, AgentTruth],
 ) -> list[Track]:
+    """Vehicles in entry order; each accepted one's truth goes into `truth`."""
     placed = list(placed)
     manoeuvres = manoeuvre_sequence(rng, n)
     # Track ids are plain numbers, as perception stacks number tracks; they say nothing about the type.
@@ -135,6 +172,7 @@ def _place_vehicles(
                 candidate = vehicle_track(str(100 + k), plan, motion, start, cfg.vehicles.margin_m)
                 if not any(tracks_overlap(candidate, other) for other in placed):
                     track = candidate
+                    truth[track.track_id] = vehicle_truth(track, plan, motion, layout.graph)
                     break
                 if plan.stopping is None:
                     break

@@ -1,0 +1,138 @@
+"""Every obstacle sample of a log as flat arrays, in FeatureTable row order (tracks by id, then time).
+
+Label families work on the whole log at once instead of per sample: one map-matching query, one
+membership gather. Futures come from core.features.sampling.sample_track (the one resampler), and the
+"sample at time t + d" of a track is found by a search on (track, time) keys, never across a track or a
+gap in it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.features.annotate import type_code
+from core.features.sampling import sample_track
+from core.labels.config import LabelConfig
+from core.logs.contract import ObstacleType
+from core.logs.tracks import Track
+
+_RANK_SHIFT = 44  # 2^44 ns is about 4.9 hours: time within a track fits below the track's rank
+
+
+@dataclass(slots=True)
+class TrackBatch:
+    track_ids: list[str]  # sorted, as core.features.table.per_track_table orders them
+    offsets: np.ndarray  # (T + 1,) first row of each track
+    track: np.ndarray  # (N,) int64 rank of the row's track
+    t_ns: np.ndarray  # (N,) int64
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    type_code: np.ndarray  # (N,) int8, core.features.annotate.TYPE_CODES
+    pedestrian: np.ndarray  # (N,) bool
+    segment: np.ndarray  # (N,) int64: rows of one track with no gap over max_gap_s between them
+    future_xy: np.ndarray  # (N, H + 1, 2) positions at t, t + step, ..., t + horizon
+    future_heading: np.ndarray  # (N, H + 1)
+    future_valid: np.ndarray  # (N, H + 1) bool
+    enough_future: np.ndarray  # (N,) bool: the whole horizon is observed without a gap
+    _keys: np.ndarray  # (N,) int64 sorted (track rank, time) keys
+    _step_ns: int
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+    @property
+    def speed(self) -> np.ndarray:
+        return np.hypot(self.vx, self.vy)
+
+    def index_after(self, rows: np.ndarray, dt_s: float) -> np.ndarray:
+        """Row of the same track at time t + dt (within half a step), or -1 where the track does not
+        reach that time or has a gap on the way."""
+        rows = np.asarray(rows, dtype=np.int64)
+        n = len(self._keys)
+        best = np.full(len(rows), -1, np.int64)
+        if n == 0 or len(rows) == 0:
+            return best
+        target = self._keys[rows] + int(round(dt_s * 1e9))
+        half = self._step_ns // 2
+
+        def take(cand: np.ndarray, where: np.ndarray) -> None:
+            c = np.clip(cand, 0, n - 1)
+            hit = where & (np.abs(self._keys[c] - target) <= half) & (self.segment[c] == self.segment[rows])
+            best[hit] = c[hit]
+
+        # Logs sampled at the label step (the usual case) have the row a fixed number of rows ahead; only
+        # the others need a search.
+        take(rows + int(round(dt_s / (self._step_ns / 1e9))), np.ones(len(rows), bool))
+        missing = best < 0
+        if missing.any():
+            j = np.searchsorted(self._keys, target)
+            take(j - 1, missing)
+            take(j, best < 0)
+        return best
+
+
+def build_batch(tracks: Mapping[str, Track], config: LabelConfig) -> TrackBatch:
+    ids = sorted(tracks)
+    ordered = [tracks[i] for i in ids]
+    counts = np.array([len(t) for t in ordered], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    rank = np.repeat(np.arange(len(ids), dtype=np.int64), counts)
+
+    def cat(name: str, dtype: type = np.float64) -> np.ndarray:
+        parts = [np.broadcast_to(np.asarray(getattr(t, name), dtype=dtype), (len(t),)) for t in ordered]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype)
+
+    t_ns = cat("timestamps_ns", np.int64)
+    h = config.horizon_steps
+    n = len(t_ns)
+    fut_xy, fut_h, fut_valid = np.zeros((n, h + 1, 2)), np.zeros((n, h + 1)), np.zeros((n, h + 1), bool)
+    offsets_s = np.arange(h + 1) * config.step_s
+    segment = np.zeros(n, np.int64)
+    next_segment = 0
+    for k, tr in enumerate(ordered):
+        lo, hi = offsets[k], offsets[k + 1]
+        t_s = (tr.timestamps_ns - tr.timestamps_ns[0]) / 1e9
+        query = t_s[:, None] + offsets_s[None, :]
+        xy, valid = sample_track(t_s, np.stack([tr.x, tr.y], axis=1), query, config.max_gap_s)
+        # Headings resample as unit vectors: interpolating angles would jump at +-pi.
+        uv, _ = sample_track(t_s, np.stack([np.cos(tr.heading), np.sin(tr.heading)], axis=1), query,
+                             config.max_gap_s)
+        fut_xy[lo:hi], fut_valid[lo:hi] = xy, valid
+        fut_h[lo:hi] = np.arctan2(uv[..., 1], uv[..., 0])
+        gaps = np.concatenate([[False], np.diff(t_s) > config.max_gap_s + 1e-6])
+        segment[lo:hi] = next_segment + np.cumsum(gaps)
+        next_segment = int(segment[hi - 1]) + 1 if hi > lo else next_segment
+    first_t = np.repeat(np.array([t.timestamps_ns[0] for t in ordered], dtype=np.int64), counts) if ids else t_ns
+    keys = (rank << _RANK_SHIFT) + (t_ns - first_t)
+    type_codes = np.repeat(np.array([type_code(t) for t in ordered], dtype=np.int8), counts)
+    pedestrian = np.repeat(np.array([t.type is ObstacleType.PEDESTRIAN for t in ordered], bool), counts)
+    return TrackBatch(
+        track_ids=ids,
+        offsets=offsets,
+        track=rank,
+        t_ns=t_ns,
+        x=cat("x"),
+        y=cat("y"),
+        heading=cat("heading"),
+        vx=cat("vx"),
+        vy=cat("vy"),
+        length=cat("length"),
+        width=cat("width"),
+        type_code=type_codes,
+        pedestrian=pedestrian,
+        segment=segment,
+        future_xy=fut_xy,
+        future_heading=fut_h,
+        future_valid=fut_valid,
+        enough_future=fut_valid.all(axis=1),
+        _keys=keys,
+        _step_ns=int(round(config.step_s * 1e9)),
+    )
