@@ -128,6 +128,25 @@ class JobStagePart(Base):
     finished_at: Mapped[datetime | None] = mapped_column(default=None)
 
 
+class FeatureShard(Base):
+    """The feature store's index: one row per stored table (sub-key × log × config hash)."""
+
+    __tablename__ = "feature_shards"
+    __table_args__ = (UniqueConstraint("subkey", "log_sha256", "config_hash"),)
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    subkey: Mapped[str] = mapped_column(String(64), index=True)
+    log_sha256: Mapped[str] = mapped_column(String(64))
+    config_hash: Mapped[str] = mapped_column(String(64))
+    road_test_id: Mapped[str] = mapped_column(String(255), index=True)
+    blob_key: Mapped[str] = mapped_column(String(512))
+    rows: Mapped[int] = mapped_column(BigInteger)
+    size_bytes: Mapped[int] = mapped_column(BigInteger)
+    first_timestamp_ns: Mapped[int] = mapped_column(BigInteger)
+    last_timestamp_ns: Mapped[int] = mapped_column(BigInteger)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
 class Bundle(Base):
     __tablename__ = "bundles"
     __table_args__ = (UniqueConstraint("area_id", "version"), UniqueConstraint("job_id"))

@@ -2,7 +2,7 @@
 
 Revision ID: 0001
 Revises:
-Create Date: 2026-12-12 09:13:19.381973
+Create Date: 2026-12-12 09:22:55.801959
 """
 
 import sqlalchemy as sa
@@ -43,6 +43,25 @@ def upgrade() -> None:
     )
     with op.batch_alter_table('areas', schema=None) as batch_op:
         batch_op.create_index(batch_op.f('ix_areas_name'), ['name'], unique=True)
+
+    op.create_table('feature_shards',
+    sa.Column('id', sa.String(length=32), nullable=False),
+    sa.Column('subkey', sa.String(length=64), nullable=False),
+    sa.Column('log_sha256', sa.String(length=64), nullable=False),
+    sa.Column('config_hash', sa.String(length=64), nullable=False),
+    sa.Column('road_test_id', sa.String(length=255), nullable=False),
+    sa.Column('blob_key', sa.String(length=512), nullable=False),
+    sa.Column('rows', sa.BigInteger(), nullable=False),
+    sa.Column('size_bytes', sa.BigInteger(), nullable=False),
+    sa.Column('first_timestamp_ns', sa.BigInteger(), nullable=False),
+    sa.Column('last_timestamp_ns', sa.BigInteger(), nullable=False),
+    sa.Column('created_at', sa.DateTime(timezone=True), nullable=False),
+    sa.PrimaryKeyConstraint('id'),
+    sa.UniqueConstraint('subkey', 'log_sha256', 'config_hash')
+    )
+    with op.batch_alter_table('feature_shards', schema=None) as batch_op:
+        batch_op.create_index(batch_op.f('ix_feature_shards_road_test_id'), ['road_test_id'], unique=False)
+        batch_op.create_index(batch_op.f('ix_feature_shards_subkey'), ['subkey'], unique=False)
 
     op.create_table('bundles',
     sa.Column('id', sa.String(length=32), nullable=False),
@@ -188,6 +207,11 @@ def downgrade() -> None:
         batch_op.drop_index(batch_op.f('ix_bundles_area_id'))
 
     op.drop_table('bundles')
+    with op.batch_alter_table('feature_shards', schema=None) as batch_op:
+        batch_op.drop_index(batch_op.f('ix_feature_shards_subkey'))
+        batch_op.drop_index(batch_op.f('ix_feature_shards_road_test_id'))
+
+    op.drop_table('feature_shards')
     with op.batch_alter_table('areas', schema=None) as batch_op:
         batch_op.drop_index(batch_op.f('ix_areas_name'))
 
