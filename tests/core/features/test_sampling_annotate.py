@@ -64,3 +64,28 @@ def test_feature_table_round_trip_and_alignment():
         np.testing.assert_array_equal(back.columns[name], table.columns[name])
     subset = table.take(np.array([20, 3]))
     np.testing.assert_array_equal(table.align_to(subset), [20, 3])
+
+
+def test_relative_history_is_in_the_obstacle_frame():
+    # Driving north (heading +90°) at 2 m/s: the past lies straight behind, i.e. at negative x.
+    n = 30
+    t = 10**9 + (np.arange(n) * 1e8).astype(np.int64)
+    y = np.arange(n) * 0.2
+    tr = _Track(t, np.full(n, 5.0), y, np.full(n, np.pi / 2), np.zeros(n), np.full(n, 2.0), "vehicle", 4.5, 1.8)
+    table = extract_history("rt", {"a": tr}, HistoryConfig(history_steps=20))
+    rel, ok = table.columns["history_rel_xy"][25], table.columns["history_valid"][25]
+    np.testing.assert_allclose(rel[-1], [0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rel[0], [-19 * 0.2, 0.0], atol=1e-9)
+    assert ok.all()
+    np.testing.assert_allclose(table.columns["history_rel_heading"][25], 0.0, atol=1e-12)
+    np.testing.assert_allclose(table.columns["history_speed"][25], 2.0)
+
+
+def test_heading_history_does_not_jump_at_the_seam():
+    n = 25
+    t = 10**9 + (np.arange(n) * 1e8).astype(np.int64)
+    heading = np.pi - 0.01 + np.arange(n) * 0.002  # crosses +π, stored wrapped to -π
+    wrapped = np.angle(np.exp(1j * heading))
+    tr = _Track(t, np.zeros(n), np.zeros(n), wrapped, np.zeros(n), np.zeros(n), "vehicle", 4.5, 1.8)
+    rel = extract_history("rt", {"a": tr}).columns["history_rel_heading"][24]
+    np.testing.assert_allclose(rel[-5:], [-0.008, -0.006, -0.004, -0.002, 0.0], atol=1e-9)
