@@ -78,9 +78,12 @@ def run_once(workers: int, backend: str, logs: list[Path], map_path: Path, tmp: 
                          check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1]
     port = _port()
     procs = [_spawn([*CLI, "serve", "--port", str(port), "--no-worker", "--no-migrate"], env, tmp / "api.log")]
+    # BENCH_WORKER_LOGLEVEL=info and BENCH_LOG_DIR=... keep the workers' task logs to see who ran what.
+    level = os.environ.get("BENCH_WORKER_LOGLEVEL", "warning")
+    log_dir = Path(os.environ.get("BENCH_LOG_DIR", tmp))
     for i in range(workers):
-        procs.append(_spawn([*CLI, "worker", "--queues", "cpu,gpu", "--loglevel", "warning"], env,
-                            tmp / f"worker{i}.log"))
+        procs.append(_spawn([*CLI, "worker", "--queues", "cpu,gpu", "--loglevel", level], env,
+                            log_dir / f"worker{workers}-{i}.log"))
     try:
         url = f"http://127.0.0.1:{port}"
         for _ in range(200):
