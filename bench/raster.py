@@ -62,7 +62,7 @@ def load_area(data: Path, tmp: Path) -> tuple[str, LaneGraph, list[dict[str, Tra
         from core.sim import demo_map, simulate
 
         print(f"no NGSIM data at {data}: using the demo map and a simulated log")
-        return "demo", demo_map(), [tracks_from_log(simulate(0, duration_s=30.0))]
+        return "demo", demo_map(), [tracks_from_log(simulate(0, duration_s=30.0, n_vehicles=40))]
     area = import_commonroad(files, tmp)[0]
     graph = parse_lane_graph_json(area.map_path.read_bytes())
     return area.map_id, graph, [tracks_from_log(read_log(p)) for p in area.log_paths]
@@ -90,15 +90,20 @@ def busiest_scene(tracks: dict[str, Track], config: RasterConfig) -> AgentsAtTim
 
 
 def rate(fn: Callable[[int], object], n_targets: int, seconds: float) -> float:
-    """Rasters per second, each target in turn, for about `seconds` after a warm-up pass."""
+    """Rasters per CPU second of this process, each target in turn, for about `seconds` after a warm-up
+    pass. CPU time rather than wall time: on a shared machine other load would otherwise show up as a
+    slower rasterizer. The best of three runs, for the same reason."""
     for i in range(n_targets):
         fn(i)
-    done, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for i in range(n_targets):
-            fn(i)
-        done += n_targets
-    return done / (time.perf_counter() - start)
+    best = 0.0
+    for _ in range(3):
+        done, start = 0, time.process_time()
+        while time.process_time() - start < seconds / 3:
+            for i in range(n_targets):
+                fn(i)
+            done += n_targets
+        best = max(best, done / (time.process_time() - start))
+    return best
 
 
 def bench(graph: LaneGraph, agents: AgentsAtTime, seconds: float) -> None:
@@ -154,52 +159,85 @@ def layer_sizes(data: Path, tmp: Path) -> None:
 # --- PNGs of real cases -------------------------------------------------------------------------------
 
 def _heading_change(track: Track, i: int, j: int) -> float:
-    return abs(float(np.sum([wrap_angle(float(d)) for d in np.diff(track.heading[i:j + 1])])))
+    """Largest absolute heading change from sample i within samples i..j, rad."""
+    steps = [wrap_angle(float(d)) for d in np.diff(track.heading[i:j + 1])]
+    return float(np.abs(np.cumsum(steps)).max()) if steps else 0.0
 
 
 def find_cases(index: MapIndex, logs: list[dict[str, Track]]) -> dict[str, tuple[dict[str, Track], str, int]]:
-    """(tracks, track id, timestamp) of a straight drive, a junction turn and a lane change."""
+    """(tracks, track id, timestamp) of a straight drive, a junction turn and a lane change, each from a
+    different track. Windows are 5 s (50 samples at 10 Hz) and start 1 s in, so the history is full."""
     found: dict[str, tuple[dict[str, Track], str, int]] = {}
+    used: set[str] = set()
     for tracks in logs:
         for track in tracks.values():
-            n = len(track)
-            if n < 60 or str(track.type) != "vehicle":
+            if len(track) < 60 or str(track.type) != "vehicle" or track.track_id in used:
                 continue
             speed = np.hypot(track.vx, track.vy)
-            # 10 Hz: index steps of 0.1 s; the raster time needs 1 s of history before it.
-            for i in range(10, n - 50, 5):
-                j = i + 50  # 5 s later
+            for i in range(10, len(track) - 50, 5):
+                j = i + 50
                 turn = _heading_change(track, i, j)
                 mid = (i + j) // 2
+                case = None
                 if "junction_turn" not in found and turn >= np.radians(60) and \
                         index.junction_at(track.x[mid], track.y[mid]) is not None:
-                    found["junction_turn"] = (tracks, track.track_id, int(track.timestamps_ns[mid]))
-                if "straight" not in found and turn < np.radians(3) and speed[i:j].min() > 8.0 and \
-                        index.junction_at(track.x[i], track.y[i]) is None:
-                    found["straight"] = (tracks, track.track_id, int(track.timestamps_ns[i + 10]))
-                if "lane_change" not in found and turn < np.radians(12) and _is_lane_change(index, track, i, j):
-                    found["lane_change"] = (tracks, track.track_id, int(track.timestamps_ns[mid + 5]))
+                    case = ("junction_turn", mid)  # half-way through the turn
+                elif "straight" not in found and turn < np.radians(5) and speed[i:j].min() > 5.0 and \
+                        not _in_junction(index, track, i, j) and _keeps_lane(index, track, i, j):
+                    case = ("straight", i + 10)
+                elif "lane_change" not in found and turn < np.radians(12):
+                    switch = _lane_change_at(index, track, i, j)
+                    if switch is not None:
+                        case = ("lane_change", switch + 5)  # half a second after crossing into the new lane
+                if case is not None:
+                    found[case[0]] = (tracks, track.track_id, int(track.timestamps_ns[case[1]]))
+                    used.add(track.track_id)
+                    break
             if len(found) == 3:
                 return found
     return found
 
 
-def _is_lane_change(index: MapIndex, track: Track, i: int, j: int) -> bool:
-    """Matched lane at the end is a same-direction neighbour of the one at the start, and the sideways
-    move (across the starting heading) is about one lane width."""
+def _sideways(track: Track, i: int, j: int) -> float:
+    """Displacement from sample i to j across the heading at i (left positive), m."""
+    h = track.heading[i]
+    return float(-np.sin(h) * (track.x[j] - track.x[i]) + np.cos(h) * (track.y[j] - track.y[i]))
+
+
+def _keeps_lane(index: MapIndex, track: Track, i: int, j: int) -> bool:
+    """Within 1 m of one lane's centreline (or its successors') throughout samples i..j."""
+    lane_id = None
+    for k in range(i, j + 1, 5):
+        m = index.nearest_lanes(track.x[k], track.y[k], track.heading[k], k=1)
+        if not m or abs(m[0].lateral_m) > 1.0:
+            return False
+        if lane_id not in (None, m[0].lane_id) and m[0].lane_id not in index.graph.lanes[lane_id].successors:
+            return False
+        lane_id = m[0].lane_id
+    return True
+
+
+def _in_junction(index: MapIndex, track: Track, i: int, j: int) -> bool:
+    return any(index.junction_at(track.x[k], track.y[k]) is not None for k in range(i, j + 1, 5))
+
+
+def _lane_change_at(index: MapIndex, track: Track, i: int, j: int) -> int | None:
+    """The sample where the track enters a same-direction neighbour of its starting lane, if its sideways
+    move over the window is about one lane width and it stays out of junctions; else None."""
     a = index.nearest_lanes(track.x[i], track.y[i], track.heading[i], k=1)
-    b = index.nearest_lanes(track.x[j], track.y[j], track.heading[j], k=1)
-    if not a or not b or index.junction_at(track.x[i], track.y[i]) or index.junction_at(track.x[j], track.y[j]):
-        return False
+    if not a or _in_junction(index, track, i, j):
+        return None
     lane = index.graph.lanes[a[0].lane_id]
     neighbours = {lane.left_neighbor if lane.left_same_direction else None,
                   lane.right_neighbor if lane.right_same_direction else None} - {None}
     neighbours |= {s for nb in list(neighbours) for s in index.graph.lanes[nb].successors}
-    if b[0].lane_id not in neighbours:
-        return False
-    h = track.heading[i]
-    sideways = -np.sin(h) * (track.x[j] - track.x[i]) + np.cos(h) * (track.y[j] - track.y[i])
-    return 0.7 * lane.width_m <= abs(sideways) <= 1.3 * lane.width_m
+    if not 0.7 * lane.width_m <= abs(_sideways(track, i, j)) <= 1.3 * lane.width_m:
+        return None
+    for k in range(i, j + 1):
+        b = index.nearest_lanes(track.x[k], track.y[k], track.heading[k], k=1)
+        if b and b[0].lane_id in neighbours:
+            return k
+    return None
 
 
 def write_pngs(out_dir: Path, graph: LaneGraph, logs: list[dict[str, Track]]) -> None:

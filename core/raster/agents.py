@@ -66,7 +66,9 @@ def agents_from_tracks(
     Only samples in [timestamp_ns - history_s - max_gap_s, timestamp_ns] are read, so an onboard buffer
     holding that window gives exactly what the full training log gives, and nothing after the frame can
     leak in. Agents are sorted by track id, so their order does not depend on the log's.
-    Headings are interpolated as unit vectors, so they do not jump across +-pi.
+    Headings are interpolated as unit vectors, so they do not jump across +-pi. `types` is Track.type,
+    the majority over the samples the caller's tracks hold, so a buffer may disagree with the full log
+    where perception flickered; the raster does not draw types.
     """
     number("raster", "step_s", step_s, 0.0, 1.0, open_lo=True)
     number("raster", "history_s", history_s, 0.0, 60.0)

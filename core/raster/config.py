@@ -12,9 +12,11 @@ consequence: in a heading-up crop a lane's colour tells its absolute direction (
 hue 45 in OpenCV's 0..179 scale, west = 90, south = 135), and its direction relative to the target comes
 from its geometry. Apollo does the same.
 
-Known ambiguity kept from Apollo's palette: at full saturation and value, a lane heading east is pure
-red (the target's colour) and one heading 60 degrees north of east pure yellow (other agents). Lower
-`centerline_value` to separate them; the default stays Apollo's.
+Centrelines are drawn at saturation 160 (of 255), not Apollo's full saturation: at full saturation a lane
+heading east is exactly the target's red and one heading 60 degrees north of east exactly the other
+agents' yellow (the northbound Lankershim lanes are), so colour alone could not tell a lane from a car.
+With saturation < 255 every lane pixel has a non-zero blue channel while agents and their history keep
+blue at 0. centerline_saturation=255 reproduces Apollo's palette.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ class RasterConfig:
     boundary_bgr: BGR = (255, 255, 255)
     boundary_px: int = 2  # line widths in static-layer pixels (resolution_m_per_px each)
     centerline_px: int = 4
-    centerline_saturation: int = 255
+    centerline_saturation: int = 160  # see the module docstring
     centerline_value: int = 255
     agent_bgr: BGR = (0, 255, 255)  # other agents: yellow
     target_bgr: BGR = (0, 0, 255)  # red

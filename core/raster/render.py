@@ -75,27 +75,36 @@ def draw_agents(
     config: RasterConfig,
 ) -> None:
     """Rotated boxes, oldest sample first so newer ones cover older ones; at each sample the other agents
-    (yellow) first, then the target (red). Samples outside the image are skipped before drawing."""
+    (yellow) first, then the target (red). Agents outside the image are dropped before any box is built."""
     n, steps = agents.valid.shape
     if n == 0:
         return
-    u, v = _box_pixels(agents, opencv_matrix(world_to_raster))
+    m = opencv_matrix(world_to_raster)
+    x, y = agents.xy[..., 0], agents.xy[..., 1]
+    cu = m[0, 0] * x + m[0, 1] * y + m[0, 2]  # (A, H) box centres in pixels
+    cv = m[1, 0] * x + m[1, 1] * y + m[1, 2]
+    reach = (np.hypot(agents.length, agents.width) / 2.0 * (config.output_px / config.extent_m) + 1.0)[:, None]
     size = image.shape[0]
     with np.errstate(invalid="ignore"):
-        visible = (agents.valid & (u.max(axis=2) >= -1.0) & (u.min(axis=2) <= size)
-                   & (v.max(axis=2) >= -1.0) & (v.min(axis=2) <= size))
-    if not visible.any():
+        # The bounding circle meets the image; what lies outside is clipped by OpenCV.
+        drawn = agents.valid & (cu + reach >= 0) & (cu - reach <= size) & (cv + reach >= 0) & (cv - reach <= size)
+    keep = np.flatnonzero(drawn.any(axis=1))
+    if not len(keep):
         return
-    # Only visible boxes reach the fixed-point conversion, so no far-away agent can overflow int32.
-    fixed = np.rint(np.stack([np.where(visible[..., None], u, 0.0), np.where(visible[..., None], v, 0.0)],
-                             axis=-1) * (1 << SHIFT)).astype(np.int32)  # (A, H, 4, 2)
-    drawn = visible.copy()
+    drawn = drawn[keep]
+    u, v = _box_pixels(agents, keep, cu[keep], cv[keep], m)
+    # Clipping keeps a stray far-away sample of a kept agent inside int32 once scaled.
+    fixed = np.rint(np.clip(np.stack([u, v], axis=-1), -1.0e6, 1.0e6) * (1 << SHIFT)).astype(np.int32)
     # A box identical to the same agent's next one is covered by it entirely (a stopped car): skip it.
-    drawn[:, :-1] &= ~(visible[:, 1:] & np.all(fixed[:, :-1] == fixed[:, 1:], axis=(2, 3)))
-    is_other = np.ones(n, dtype=bool)
-    if target_index is not None:
-        is_other[target_index] = False
-    others = drawn & is_other[:, None]
+    # Each corner's two int32 coordinates are compared as one int64.
+    packed = fixed.view(np.int64)[..., 0]  # (K, H, 4)
+    drawn[:, :-1] &= ~(drawn[:, 1:] & np.all(packed[:, :-1] == packed[:, 1:], axis=2))
+    target = -1 if target_index is None else int(np.searchsorted(keep, target_index))
+    if target >= len(keep) or keep[target] != target_index:
+        target = -1  # the target itself is off the image (only possible for a caller's own matrix)
+    others = drawn.copy()
+    if target >= 0:
+        others[target] = False
     near = _boxes_meet(u, v, others)
     yellow, red = _step_colours(config)
     for k in range(steps):
@@ -106,24 +115,24 @@ def draw_agents(
             # that may overlap another (their pixel bounding boxes meet) once more on its own fills them.
             for a in batch[near[batch, k]]:
                 cv2.fillConvexPoly(image, fixed[a, k], yellow[k], cv2.LINE_8, SHIFT)
-        if target_index is not None and drawn[target_index, k]:
-            cv2.fillConvexPoly(image, fixed[target_index, k], red[k], cv2.LINE_8, SHIFT)
+        if target >= 0 and drawn[target, k]:
+            cv2.fillConvexPoly(image, fixed[target, k], red[k], cv2.LINE_8, SHIFT)
 
 
-def _box_pixels(agents: AgentsAtTime, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Corner pixel coordinates u, v (A, H, 4) of every box.
+def _box_pixels(
+    agents: AgentsAtTime, keep: np.ndarray, cu: np.ndarray, cv: np.ndarray, m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Corner pixel coordinates u, v (K, H, 4) of the kept agents' boxes around centres cu, cv (K, H).
 
     Written out element-wise: numpy's stacked matmul over thousands of 2 x 2 products costs more than
     the drawing."""
-    half_l, half_w = (agents.length / 2.0)[:, None, None], (agents.width / 2.0)[:, None, None]
+    half_l, half_w = (agents.length[keep] / 2.0)[:, None, None], (agents.width[keep] / 2.0)[:, None, None]
     # Front-left, front-right, rear-right, rear-left in the agent's frame: a convex ring.
     along = half_l * np.array([1.0, 1.0, -1.0, -1.0])
     left = half_w * np.array([1.0, -1.0, -1.0, 1.0])
-    c, s = np.cos(agents.heading)[..., None], np.sin(agents.heading)[..., None]
+    heading = agents.heading[keep]
+    c, s = np.cos(heading)[..., None], np.sin(heading)[..., None]
     dx, dy = along * c - left * s, along * s + left * c
-    x, y = agents.xy[..., 0], agents.xy[..., 1]
-    cu = m[0, 0] * x + m[0, 1] * y + m[0, 2]
-    cv = m[1, 0] * x + m[1, 1] * y + m[1, 2]
     u = cu[..., None] + m[0, 0] * dx + m[0, 1] * dy
     v = cv[..., None] + m[1, 0] * dx + m[1, 1] * dy
     return u, v
@@ -133,10 +142,14 @@ def _boxes_meet(u: np.ndarray, v: np.ndarray, drawn: np.ndarray) -> np.ndarray:
     """(A, H): the box's axis-aligned pixel bounds meet those of another box drawn at the same sample.
     A superset of the boxes that overlap; in a heading-up crop cars in neighbouring lanes mostly stay
     apart, which bounding circles would not."""
-    n = len(u)
+    n = len(drawn)
     if n < 2:
         return np.zeros(drawn.shape, dtype=bool)
-    u0, u1, v0, v1 = u.min(axis=2), u.max(axis=2), v.min(axis=2), v.max(axis=2)  # (A, H)
+    # Element-wise over the four corners: faster than a reduction along a length-4 axis.
+    u0 = np.minimum(np.minimum(u[..., 0], u[..., 1]), np.minimum(u[..., 2], u[..., 3]))
+    u1 = np.maximum(np.maximum(u[..., 0], u[..., 1]), np.maximum(u[..., 2], u[..., 3]))
+    v0 = np.minimum(np.minimum(v[..., 0], v[..., 1]), np.minimum(v[..., 2], v[..., 3]))
+    v1 = np.maximum(np.maximum(v[..., 0], v[..., 1]), np.maximum(v[..., 2], v[..., 3]))
     meet = ((u0[:, None] <= u1[None]) & (u0[None] <= u1[:, None]) & (v0[:, None] <= v1[None])
             & (v0[None] <= v1[:, None]) & drawn[:, None] & drawn[None])  # (A, A, H)
     meet[np.arange(n), np.arange(n)] = False

@@ -4,9 +4,10 @@ Drawing the map costs milliseconds per sample; one affine warp of a pre-drawn la
 one (bench/raster.py). A layer is a plain image plus its world -> layer matrix, serialisable so a worker
 can keep it in the blob store under `static_layer_key` and the onboard runtime can ship it with the map.
 
-Memory: 3 bytes per pixel, (width_m / resolution) x (height_m / resolution). The NGSIM areas are about
-140 m x 215 m (Lankershim) and 160 m x 160 m (US-101): 1.4 x 2.2 kpx, ~9 MB, 0.2-0.5 MB as PNG. A
-city-sized area is refused above RasterConfig.max_layer_px; render tiles with `bounds_m` instead.
+Memory: 3 bytes per pixel, (width_m / resolution) x (height_m / resolution). Measured on the NGSIM maps
+(bench/raster.py): USA_Lanker-2 is 141 m x 215 m, 1408 x 2148 px, 9.1 MB in memory and 0.17 MB as
+bytes; the largest US-101 section 262 m x 237 m, 18.6 MB. A city-sized area is refused above
+RasterConfig.max_layer_px; render tiles with `bounds_m` instead.
 """
 
 from __future__ import annotations
