@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.errors import ConfigError
 from core.features.annotate import type_code
 from core.features.sampling import sample_track
 from core.labels.config import LabelConfig
@@ -111,7 +112,11 @@ def build_batch(tracks: Mapping[str, Track], config: LabelConfig) -> TrackBatch:
         segment[lo:hi] = next_segment + np.cumsum(gaps)
         next_segment = int(segment[hi - 1]) + 1 if hi > lo else next_segment
     first_t = np.repeat(np.array([t.timestamps_ns[0] for t in ordered], dtype=np.int64), counts) if ids else t_ns
-    keys = (rank << _RANK_SHIFT) + (t_ns - first_t)
+    since_start = t_ns - first_t
+    if len(since_start) and since_start.max() >= 1 << _RANK_SHIFT:
+        k = int(rank[np.argmax(since_start)])
+        raise ConfigError("a track spans more time than labels support (about 4.9 h)", track=ids[k])
+    keys = (rank << _RANK_SHIFT) + since_start
     type_codes = np.repeat(np.array([type_code(t) for t in ordered], dtype=np.int8), counts)
     pedestrian = np.repeat(np.array([t.type is ObstacleType.PEDESTRIAN for t in ordered], bool), counts)
     return TrackBatch(

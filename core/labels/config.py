@@ -19,6 +19,7 @@ class LabelConfig:
     lane_max_heading_diff_rad: float = math.pi / 4
     lane_valid_margin_m: float = 0.5  # valid while |lateral| <= half the lane width + this
     lane_matches: int = 3  # nearest lanes kept per sample, to test membership of overlapping lanes
+    fork_tolerance_m: float = 0.3  # a lane whose centreline is this close to the assigned one is current too
 
     # Behaviour.
     stationary_max_displacement_m: float = 1.0  # never farther than this from the start of the window
@@ -44,6 +45,10 @@ class LabelConfig:
     ego_junction_lookahead_m: float = 30.0  # the ego is entering a junction its plan reaches this soon
     pose_max_gap_s: float = 0.15  # an ego pose this close in time stands for the frame's
     plan_max_age_s: float = 1.0  # the latest plan at most this old is the frame's plan
+    ego_cv_path_s: float = 8.0  # without a plan, the ego's constant-velocity path this long stands in
+    # Logs carry no ego dimensions; these are the demo ego's (a mid-size car).
+    ego_length_m: float = 4.9
+    ego_width_m: float = 1.9
 
     # Vector features.
     lane_feature_points: int = 10
@@ -59,6 +64,7 @@ class LabelConfig:
         number(s, "lane_max_heading_diff_rad", self.lane_max_heading_diff_rad, 0.0, math.pi, open_lo=True)
         number(s, "lane_valid_margin_m", self.lane_valid_margin_m, 0.0, 10.0)
         number(s, "lane_matches", self.lane_matches, 1, 8, integer=True)
+        number(s, "fork_tolerance_m", self.fork_tolerance_m, 0.0, 5.0)
         number(s, "stationary_max_displacement_m", self.stationary_max_displacement_m, 0.0, 20.0, open_lo=True)
         number(s, "turn_threshold_rad", self.turn_threshold_rad, 0.0, math.pi, open_lo=True)
         number(s, "sequence_reach_accel_mps2", self.sequence_reach_accel_mps2, 0.0, 20.0)
@@ -76,6 +82,9 @@ class LabelConfig:
         number(s, "ego_junction_lookahead_m", self.ego_junction_lookahead_m, 0.0, 500.0)
         number(s, "pose_max_gap_s", self.pose_max_gap_s, 0.0, 10.0)
         number(s, "plan_max_age_s", self.plan_max_age_s, 0.0, 10.0)
+        number(s, "ego_cv_path_s", self.ego_cv_path_s, 0.0, 60.0)
+        number(s, "ego_length_m", self.ego_length_m, 0.0, 30.0, open_lo=True)
+        number(s, "ego_width_m", self.ego_width_m, 0.0, 10.0, open_lo=True)
         number(s, "lane_feature_points", self.lane_feature_points, 1, 200, integer=True)
         number(s, "lane_feature_spacing_m", self.lane_feature_spacing_m, 0.0, 100.0, open_lo=True)
         number(s, "curvature_window_m", self.curvature_window_m, 0.0, 50.0, open_lo=True)

@@ -75,6 +75,8 @@ class LaneGeometry:
         self.seg_lane = np.concatenate(seg_lane) if seg_lane else np.zeros(0, np.int32)
         self.seg_s0 = np.concatenate(seg_s0) if seg_s0 else np.zeros(0)
         self.seg_last = np.concatenate(seg_last) if seg_last else np.zeros(0, bool)
+        self.seg_count = np.array([len(p) - 1 for p in self.points], np.int64)
+        self.seg_start = np.concatenate([[0], np.cumsum(self.seg_count)[:-1]]).astype(np.int64)
         d = self.seg_b - self.seg_a
         self.seg_len = np.hypot(d[:, 0], d[:, 1])
         self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
@@ -156,6 +158,30 @@ class LaneGeometry:
 
     def lane_polyline(self, code: int) -> tuple[np.ndarray, np.ndarray]:
         return self.points[code], self.arclength[code]
+
+    def project(self, x: np.ndarray, y: np.ndarray, lanes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(s, lateral, lane heading) of each point on the paired lane's centreline, wherever it is.
+
+        For pairs that map matching did not produce (a neighbour lane beyond the search radius); every
+        segment of the lane is tried, so it is for few pairs, not for whole logs.
+        """
+        counts = self.seg_count[lanes]
+        pair = np.repeat(np.arange(len(lanes)), counts)
+        seg = np.repeat(self.seg_start[lanes], counts) + np.arange(counts.sum()) - np.repeat(
+            np.cumsum(counts) - counts, counts
+        )
+        p = np.stack([x[pair], y[pair]], axis=1)
+        a, ab = self.seg_a[seg], self.seg_b[seg] - self.seg_a[seg]
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / (self.seg_len[seg] ** 2), 0.0, 1.0)
+        q = a + t[:, None] * ab
+        d = np.hypot(p[:, 0] - q[:, 0], p[:, 1] - q[:, 1])
+        d[(t >= 1.0) & ~self.seg_last[seg]] = np.inf  # at a vertex, the segment that starts there (match)
+        order = np.lexsort((d, pair))
+        best = order[np.searchsorted(pair[order], np.arange(len(lanes)))]
+        sb, qb, pb = seg[best], q[best], p[best]
+        h = self.seg_heading[sb]
+        lateral = np.cos(h) * (pb[:, 1] - qb[:, 1]) - np.sin(h) * (pb[:, 0] - qb[:, 0])
+        return self.seg_s0[sb] + t[best] * self.seg_len[sb], lateral, h
 
 
 def wrap(angle: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from core.labels.candidates import Candidates
 from core.labels.classes import Relation, Special
 from core.labels.config import LabelConfig
 from core.labels.lane_assignment import Assignment
-from core.labels.lane_geometry import LaneGeometry
+from core.labels.lane_geometry import LaneGeometry, Matches
 
 GROUP_NONE, GROUP_CURRENT, GROUP_LEFT, GROUP_RIGHT = -1, 0, 1, 2
 
@@ -119,7 +119,7 @@ def _disambiguate(
     batch: TrackBatch,
     geom: LaneGeometry,
     cands: Candidates,
-    m,  # noqa: ANN001 - core.labels.lane_geometry.Matches
+    m: Matches,
     rows: np.ndarray,
     ok: np.ndarray,
     config: LabelConfig,
