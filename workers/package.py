@@ -13,11 +13,12 @@ from sqlalchemy.exc import IntegrityError
 from core import __version__ as code_version
 from core.bundles.archive import canonical_json, sha256_file, write_bundle
 from core.errors import BundleError
+from core.labels import label_statistics
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle
 from workers.progress import JobCancelled
-from workers.stages import StageContext, _eval_key, _models_key, load_models
+from workers.stages import StageContext, _eval_key, _models_key, load_models, scene_tables
 
 
 def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
@@ -38,6 +39,7 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "split": {"by": "log", "train_logs": logs(ctx.train_logs), "eval_logs": logs(ctx.eval_logs)},
         "annotation": {"samples_annotated": stages.get("annotate", {}).get("samples_annotated"),
                        "samples_extracted": stages.get("extract", {}).get("samples_extracted")},
+        "labels": _label_report(ctx),
         "evaluation": {"windows": evaluation["windows"], "stride_steps": ctx.cfg.evaluation.stride_steps,
                        "horizons_s": list(ctx.cfg.evaluation.horizons_s)},
         "metrics": evaluation["metrics"],
@@ -45,6 +47,13 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "tuning": tuned.get("tuning", {}),
         "config": ctx.cfg.as_dict(),
     }
+
+
+def _label_report(ctx: StageContext) -> dict[str, Any]:
+    tables = scene_tables(ctx)
+    if tables is None:
+        return {"skipped": "the area had no map when the job started: only future trajectories were labelled"}
+    return label_statistics(tables)
 
 
 def _metrics_summary(report: dict[str, Any]) -> dict[str, Any]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 from core import __version__ as code_version
@@ -13,9 +14,13 @@ from core.errors import ConfigError
 from core.features.annotate import annotate_tracks
 from core.features.history import extract_history
 from core.features.table import FeatureTable
-from core.logs.contract import Topics
+from core.labels import annotate_with_features
+from core.logs.contract import DriveLog, Topics
 from core.logs.reader import read_log
 from core.logs.tracks import tracks_from_log
+from core.maps.index import MapIndex
+from core.maps.json_format import parse_lane_graph_json
+from core.maps.model import LaneGraph
 from core.models.base import PredictionModel
 from core.models.registry import model_class
 from core.pipeline import steps
@@ -24,6 +29,7 @@ from storage import repositories as repo
 from storage.blobs import BlobStore
 from storage.db import session_scope
 from storage.feature_store import FeatureStore
+from storage.models import MapVersion
 from workers.progress import StageProgress
 
 
@@ -80,10 +86,9 @@ def load_context(job_id: str, stage: str, run: int, blobs: BlobStore) -> StageCo
         )
 
 
-def _tracks(ctx: StageContext, log: LogRef):  # noqa: ANN202
+def _drive_log(ctx: StageContext, log: LogRef) -> DriveLog:
     with ctx.blobs.local_copy(log.blob_key) as path:
-        drive_log = read_log(path, Topics(**log.topics))
-    return tracks_from_log(drive_log)
+        return read_log(path, Topics(**log.topics))
 
 
 def _hash_annotate(ctx: StageContext, log: LogRef) -> str:
@@ -108,37 +113,97 @@ def stage_validate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
 
 
 @dataclass(frozen=True, slots=True)
-class PerLogStage:
-    """A stage that computes one feature-store table per log; it fans out as one task per log."""
+class AreaMap:
+    sha256: str
+    graph: LaneGraph
+    index: MapIndex
 
-    subkey: str
-    hasher: Callable[[StageContext, LogRef], str]
-    build: Callable[[StageContext, str, Any], FeatureTable]
+
+@lru_cache(maxsize=4)
+def _load_map(blob_key: str, sha256: str, blobs: BlobStore) -> AreaMap:
+    # Building the spatial index is the costly part; a worker keeps the few maps it is working on.
+    graph = parse_lane_graph_json(blobs.get_bytes(blob_key))
+    return AreaMap(sha256, graph, MapIndex(graph))
+
+
+def area_map(ctx: StageContext) -> AreaMap | None:
+    """The map version the job was created with, or None when the area had no map then."""
+    map_id = ctx.spec.get("map_version_id")
+    if not map_id:
+        return None
+    with session_scope() as s:
+        row = s.get(MapVersion, map_id)
+        if row is None:
+            raise ConfigError("the job's map version no longer exists", job=ctx.job_id, map_version=map_id)
+        key, sha = row.blob_key, row.sha256
+    return _load_map(key, sha, ctx.blobs)
+
+
+def _hash_scene(ctx: StageContext, log: LogRef, amap: AreaMap) -> str:
+    return config_hash("scene", code_version, ctx.cfg.as_dict()["labels"], amap.sha256, log.topics)
+
+
+@dataclass(frozen=True, slots=True)
+class PerLogStage:
+    """A stage that computes feature-store tables per log; it fans out as one task per log."""
+
+    outputs: Callable[[StageContext, LogRef], dict[str, str]]  # sub-key → config hash
+    build: Callable[[StageContext, str, DriveLog], dict[str, FeatureTable]]
     counter: str
 
 
+def _annotate_outputs(ctx: StageContext, log: LogRef) -> dict[str, str]:
+    out = {"labels": _hash_annotate(ctx, log)}
+    amap = area_map(ctx)
+    if amap is not None:
+        h = _hash_scene(ctx, log, amap)
+        out.update({"scene": h, "lane_sequence": h, "junction_exit": h})
+    return out
+
+
+def _annotate_build(ctx: StageContext, road_test_id: str, drive_log: DriveLog) -> dict[str, FeatureTable]:
+    tables: dict[str, FeatureTable] = {
+        "labels": annotate_tracks(road_test_id, tracks_from_log(drive_log), ctx.cfg.annotate)}
+    amap = area_map(ctx)
+    if amap is not None:
+        # Labels and the lane-sequence / exit features share their candidates: one pass makes all three.
+        result = annotate_with_features(road_test_id, drive_log, amap.graph, amap.index, ctx.cfg.labels)
+        tables.update({"scene": result.labels, "lane_sequence": result.lane_features,
+                       "junction_exit": result.exit_features})
+    return tables
+
+
 PER_LOG_STAGES: dict[str, PerLogStage] = {
-    "annotate": PerLogStage("labels", _hash_annotate,
-                            lambda ctx, rid, tracks: annotate_tracks(rid, tracks, ctx.cfg.annotate),
-                            "samples_annotated"),
-    "extract": PerLogStage("history", _hash_history,
-                           lambda ctx, rid, tracks: extract_history(rid, tracks, ctx.cfg.history),
-                           "samples_extracted"),
+    "annotate": PerLogStage(_annotate_outputs, _annotate_build, "samples_annotated"),
+    "extract": PerLogStage(
+        lambda ctx, log: {"history": _hash_history(ctx, log)},
+        lambda ctx, rid, drive_log: {"history": extract_history(rid, tracks_from_log(drive_log), ctx.cfg.history)},
+        "samples_extracted"),
 }
 
 
 def run_log_part(ctx: StageContext, stage: str, log_id: str) -> tuple[int, bool]:
-    """One log's table of a per-log stage; returns (samples, reused). A finished table is reused."""
+    """One log's tables of a per-log stage; returns (samples, reused). Finished tables are reused."""
     spec = PER_LOG_STAGES[stage]
     log = next((r for r in ctx.all_logs if r.id == log_id), None)
     if log is None:
         raise ConfigError("log is not part of the job", job=ctx.job_id, log=log_id)
-    h = spec.hasher(ctx, log)
-    if ctx.features.has(spec.subkey, log.sha256, h):
-        return len(ctx.features.get(spec.subkey, log.sha256, h)), True
-    table = spec.build(ctx, log.road_test_id, _tracks(ctx, log))
-    ctx.features.put(spec.subkey, log.sha256, h, table)
-    return len(table), False
+    outputs = spec.outputs(ctx, log)
+    first, first_hash = next(iter(outputs.items()))
+    if all(ctx.features.has(sub, log.sha256, h) for sub, h in outputs.items()):
+        return len(ctx.features.get(first, log.sha256, first_hash)), True
+    tables = spec.build(ctx, log.road_test_id, _drive_log(ctx, log))
+    for sub, h in outputs.items():
+        ctx.features.put(sub, log.sha256, h, tables[sub])
+    return len(tables[first]), False
+
+
+def scene_tables(ctx: StageContext) -> list[FeatureTable] | None:
+    """The scene-label tables of every log of the job, or None when the job has no map."""
+    amap = area_map(ctx)
+    if amap is None:
+        return None
+    return [ctx.features.get("scene", log.sha256, _hash_scene(ctx, log, amap)) for log in ctx.all_logs]
 
 
 def _windows(ctx: StageContext, logs: list[LogRef]):  # noqa: ANN202

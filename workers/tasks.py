@@ -194,8 +194,7 @@ def finish_stage_parts(results: list[str], job_id: str, stage: str, run: int, la
         if _live(s, job_id, run) is None:
             raise Ignore()
         _, counters = _parts_counters(s, job_id, stage)
-        finished = repo.finish_stage(s, job_id, stage, "succeeded", run, counters=counters,
-                                     output_key=f"features/{PER_LOG_STAGES[stage].subkey}/")
+        finished = repo.finish_stage(s, job_id, stage, "succeeded", run, counters=counters, output_key="features/")
         if finished and last:
             repo.set_job_state(s, job_id, "succeeded", only_from=("running",), run=run)
     if not finished:

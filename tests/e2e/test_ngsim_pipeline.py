@@ -100,5 +100,11 @@ def test_ngsim_end_to_end(service, lanker, tmp_path):
         assert got["count"] == count
         assert got["ade_m"] == pytest.approx(ade, rel=1e-6)
         assert got["fde_m"] == pytest.approx(fde, rel=1e-6)
+    labels = report["labels"]
+    annotate = next(s for s in job["stages"] if s["name"] == "annotate")
+    assert labels["samples"] == annotate["counters"]["samples_annotated"] == sum(labels["behaviour"].values())
+    assert labels["behaviour"]["turn_left"] > 0 and labels["behaviour"]["straight"] > 0
+    assert labels["lane_valid_share_moving_vehicles"] > 0.95
+    assert labels["priority"]["normal"] == labels["samples"]  # NGSIM has no ego: the documented fallback
     kf3 = next(m for m in report["metrics"]["kalman"]["overall"] if m["horizon_s"] == 3.0)
     assert kf3["count"] == count and kf3["ade_m"] > 0
