@@ -281,7 +281,8 @@ def _num(value: int | float) -> float:
     try:
         return float(value)
     except OverflowError:
-        return math.copysign(math.inf, value)
+        # Not math.copysign: it converts `value` to float too, and fails the same way.
+        return math.inf if value > 0 else -math.inf
 
 
 def _timestamp(value: int | float, field: str = "timestamp_ns") -> int:

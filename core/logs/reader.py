@@ -1,37 +1,28 @@
 """Read a drive log (one MCAP file, docs/log-format.md) into a validated DriveLog.
 
-The file is read in one linear pass with every CRC checked: chunk CRCs, the data-section CRC and the
-summary CRC. `mcap.reader.make_reader` would hand a seekable file to SeekingReader, which trusts the
-summary's chunk index and never checks the data-section CRC, so a damaged byte outside a chunk would
-pass; the linear StreamReader sees every record. Messages are decoded by the schema each channel
-carries (core.logs.decode); anything wrong becomes a LogRejected naming file, topic, message index and
-field. Corrupt input never escapes as the mcap library's own exceptions.
+Two passes share one contract. The fast pass (core.logs.columnar) decodes each channel in bulk into
+arrays and checks the contract on whole columns; it only ever accepts. Whenever it cannot vouch for a
+log — in particular for every log that breaks the contract — the reference pass here decides: it reads
+the file once more, message by message, decodes each by the schema its channel carries
+(core.logs.decode), checks it (core.logs.validate), and rejects at the first problem with a
+LogRejected naming file, topic, message index and field. Both read the file in one linear pass with
+every CRC checked (core.logs.records).
 """
 
 from __future__ import annotations
 
-import io
 import os
-import struct
-import zlib
 from collections import Counter
-from collections.abc import Iterator
 from typing import IO, Any
 
-import zstandard
-from mcap.exceptions import (
-    EndOfFile,
-    InvalidMagic,
-    McapError,
-    RecordLengthLimitExceeded,
-    UnsupportedCompressionError,
-)
 from mcap.records import Channel, DataEnd, Footer, McapRecord, Message, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader
 
 from core.errors import ConfigError, LogRejected
+from core.logs.columnar import Undecided
+from core.logs.columnar.reading import read_columnar
 from core.logs.contract import DriveLog, LogMetadata, ObstacleType, Topics
 from core.logs.decode import Decoder, make_decoder
+from core.logs.records import check_end, records
 from core.logs.schemas import MessageKind
 from core.logs.tracks import track_types
 from core.logs.validate import (
@@ -48,14 +39,6 @@ from core.logs.validate import (
 
 __all__ = ["DEFAULT_LIMITS", "DEFAULT_TOPICS", "LogLimits", "log_stats", "read_log"]
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-_FOOTER_RECORD_BYTES = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
-# What the mcap parser raises on damaged bytes besides its own McapError, found by flipping every byte
-# of sample files: a short read fails in struct.unpack, a garbled string in UTF-8 decoding
-# (ValueError), a garbled chunk in the decompressor (zstd: ZstdError, lz4: RuntimeError), and an
-# 8-byte length too large for read() raises OverflowError. MemoryError is handled on its own.
-_CORRUPTION = (McapError, ValueError, struct.error, zstandard.ZstdError, RuntimeError, OverflowError)
-
 
 def read_log(
     path: str | os.PathLike[str], topics: Topics = DEFAULT_TOPICS, limits: LogLimits = DEFAULT_LIMITS
@@ -66,11 +49,30 @@ def read_log(
     """
     file = os.fspath(path)
     with open(file, "rb") as stream:
+        log = _read_fast(stream, file, topics, limits)
+    return log if log is not None else read_reference(file, topics, limits)
+
+
+def read_reference(
+    path: str | os.PathLike[str], topics: Topics = DEFAULT_TOPICS, limits: LogLimits = DEFAULT_LIMITS
+) -> DriveLog:
+    """The reference pass alone, message by message: read_log's answer whenever the fast pass has none."""
+    file = os.fspath(path)
+    with open(file, "rb") as stream:
         reading = _Reading(file, topics, limits)
-        for record in _records(stream, file, limits):
+        for record in records(stream, file, limits):
             reading.add(record)
-        _check_end(stream, file, reading.footer, reading.data_end)
+        check_end(stream, file, reading.footer, reading.data_end)
     return reading.finish()
+
+
+def _read_fast(stream: IO[bytes], file: str, topics: Topics, limits: LogLimits) -> DriveLog | None:
+    try:
+        return read_columnar(stream, file, topics, limits)
+    except (Undecided, LogRejected):
+        # Not a verdict: the reference pass reads the file again and rejects at its first problem,
+        # so every reason (topic, message index, field) is the reference's.
+        return None
 
 
 def log_stats(log: DriveLog) -> dict[str, Any]:
@@ -206,87 +208,3 @@ class _Reading:
         if self.metadata:
             self.log.metadata = self.metadata[0]
         return self.log
-
-
-def _records(stream: IO[bytes], file: str, limits: LogLimits) -> Iterator[McapRecord]:
-    """The file's records in order, with the mcap library's exceptions translated to LogRejected.
-    Only the library's parsing runs inside the try, so a bug in our own code is not misreported as a
-    corrupt file."""
-    head = stream.read(len(MCAP_MAGIC))
-    if head != MCAP_MAGIC:
-        raise LogRejected(
-            f"not an MCAP file: it starts with {head[:8]!r}, not the MCAP magic {MCAP_MAGIC!r}", file=file
-        )
-    stream.seek(0)
-    records = StreamReader(stream, validate_crcs=True, record_size_limit=limits.max_record_bytes).records
-    while True:
-        try:
-            record = next(records)
-        except StopIteration:
-            return
-        except EndOfFile as exc:
-            raise LogRejected(
-                "MCAP file is truncated (or a damaged length hides its end): it ends before its footer",
-                file=file, offset=stream.tell(),
-            ) from exc
-        except InvalidMagic as exc:
-            raise LogRejected(
-                "MCAP file is corrupt or truncated: the closing magic bytes are wrong",
-                file=file, offset=stream.tell(),
-            ) from exc
-        except CRCValidationError as exc:
-            raise LogRejected(f"MCAP file is corrupt: {exc}", file=file, offset=stream.tell()) from exc
-        except RecordLengthLimitExceeded as exc:
-            raise LogRejected(
-                f"MCAP file is corrupt or too large: {exc} (max_record_bytes={limits.max_record_bytes})",
-                file=file, offset=stream.tell(),
-            ) from exc
-        except UnsupportedCompressionError as exc:
-            raise LogRejected(f"MCAP chunk uses an {exc}", file=file, offset=stream.tell()) from exc
-        except MemoryError as exc:
-            raise LogRejected(
-                "MCAP file is corrupt: a length field asks for more memory than there is",
-                file=file, offset=stream.tell(),
-            ) from exc
-        except _CORRUPTION as exc:
-            offset = stream.tell()
-            # A record cut short surfaces as a failed unpack of its last field; say what it means.
-            problem = "truncated: it ends inside a record" if stream.read(1) == b"" else "corrupt"
-            raise LogRejected(
-                f"MCAP file is {problem} ({type(exc).__name__}: {exc})", file=file, offset=offset
-            ) from exc
-        yield record
-
-
-def _check_end(stream: IO[bytes], file: str, footer: Footer | None, data_end: bool) -> None:
-    """What the mcap library leaves unchecked at the end: the DataEnd record (a damaged opcode would
-    turn it into a skipped unknown record, and its data-section CRC with it), the summary CRC, and
-    that nothing follows the closing magic."""
-    if footer is None:  # StreamReader only stops at a footer; kept as a guard against its changes
-        raise LogRejected("MCAP file has no footer", file=file)
-    if not data_end:
-        raise LogRejected("MCAP file is corrupt: it has no DataEnd record", file=file)
-    end = stream.tell()
-    size = stream.seek(0, io.SEEK_END)
-    if size != end:
-        raise LogRejected(f"MCAP file has {size - end} unexpected bytes after its closing magic", file=file)
-    if footer.summary_crc == 0:  # 0 means the writer did not compute it
-        return
-    footer_start = end - len(MCAP_MAGIC) - _FOOTER_RECORD_BYTES
-    start = footer.summary_start or footer_start
-    crc_end = end - len(MCAP_MAGIC) - 4  # the CRC covers the summary and the footer up to the CRC
-    if not 0 < start <= footer_start:
-        raise LogRejected(f"MCAP footer is corrupt: summary_start {start} is outside the file", file=file)
-    stream.seek(start)
-    crc, remaining = 0, crc_end - start
-    while remaining:
-        block = stream.read(min(remaining, 1 << 20))
-        if not block:
-            break  # cannot happen after a full pass; a mismatch below reports it if it does
-        crc = zlib.crc32(block, crc)
-        remaining -= len(block)
-    if crc != footer.summary_crc:
-        raise LogRejected(
-            f"MCAP file is corrupt: summary CRC {crc:#010x} does not match the footer's "
-            f"{footer.summary_crc:#010x}", file=file, offset=start,
-        )

@@ -1,9 +1,12 @@
 import dataclasses
 
 import numpy as np
+import pytest
 
 from core.logs.contract import DriveLog, Obstacle, ObstacleType, PerceptionFrame
+from core.logs.reader import read_log
 from core.logs.tracks import track_types, tracks_from_log
+from core.logs.writer import write_log
 from tests.core.logs.samples import STEP_NS, T0_NS, sample_log
 
 
@@ -57,3 +60,37 @@ def test_a_flickering_track_gets_its_most_frequent_type():
 def test_no_obstacles_means_no_tracks():
     assert tracks_from_log(DriveLog([PerceptionFrame(1, []), PerceptionFrame(2, [])])) == {}
     assert track_types(DriveLog([])) == {}
+
+
+def _assert_same_tracks(got, want):
+    assert list(got) == list(want)
+    for track_id, track in want.items():
+        other = got[track_id]
+        assert (other.track_id, other.type) == (track.track_id, track.type)
+        for name in ("timestamps_ns", "x", "y", "heading", "vx", "vy", "length", "width"):
+            a, b = getattr(other, name), getattr(track, name)
+            assert a.dtype == b.dtype and a.shape == b.shape, name
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+@pytest.mark.parametrize("encoding", ["json", "protobuf"])
+def test_tracks_of_a_log_as_read_equal_those_of_the_same_log_in_memory(tmp_path, encoding):
+    # read_log's frames are backed by arrays; tracks come from those arrays, and must not differ.
+    path = tmp_path / "drive.mcap"
+    write_log(path, sample_log(30), encoding=encoding)
+    read, memory = read_log(path), sample_log(30)
+    _assert_same_tracks(tracks_from_log(read), tracks_from_log(memory))
+    assert track_types(read) == track_types(memory)
+    # Opened and changed frames, frames dropped and reordered, frames of another log mixed in: each
+    # frame is taken from wherever its current obstacles are.
+    read.frames[4].obstacles.reverse()
+    memory.frames[4].obstacles.reverse()
+    read.frames[9].obstacles[0] = dataclasses.replace(read.frames[9].obstacles[0], x=-1.0)
+    memory.frames[9].obstacles[0] = dataclasses.replace(memory.frames[9].obstacles[0], x=-1.0)
+    other = read_log(path)
+    picked = [0, 3, 4, 9, 12, 13, 14, 29]
+    mixed = [read.frames[i] for i in picked[:4]] + other.frames[12:15] + [read.frames[29]]
+    read = dataclasses.replace(read, frames=mixed)
+    memory = dataclasses.replace(memory, frames=[memory.frames[i] for i in picked])
+    _assert_same_tracks(tracks_from_log(read), tracks_from_log(memory))
+    assert track_types(read) == track_types(memory)
