@@ -13,6 +13,7 @@ from core import __version__ as code_version
 from core.errors import ConfigError
 from core.features.annotate import annotate_tracks
 from core.features.history import extract_history
+from core.features.pedestrian import extract_pedestrian_neighbourhood
 from core.features.table import FeatureTable
 from core.labels import annotate_with_features
 from core.logs.contract import DriveLog, Topics
@@ -157,7 +158,7 @@ def _annotate_outputs(ctx: StageContext, log: LogRef) -> dict[str, str]:
     amap = area_map(ctx)
     if amap is not None:
         h = _hash_scene(ctx, log, amap)
-        out.update({"scene": h, "lane_sequence": h, "junction_exit": h})
+        out.update({"scene": h, "lane_sequence": h, "junction": h})
     return out
 
 
@@ -169,15 +170,25 @@ def _annotate_build(ctx: StageContext, road_test_id: str, drive_log: DriveLog) -
         # Labels and the lane-sequence / exit features share their candidates: one pass makes all three.
         result = annotate_with_features(road_test_id, drive_log, amap.graph, amap.index, ctx.cfg.labels)
         tables.update({"scene": result.labels, "lane_sequence": result.lane_features,
-                       "junction_exit": result.exit_features})
+                       "junction": result.exit_features})
     return tables
+
+
+def _hash_pedestrian(ctx: StageContext, log: LogRef) -> str:
+    return config_hash("pedestrian", code_version, ctx.cfg.as_dict()["pedestrian"], log.topics)
+
+
+def _extract_build(ctx: StageContext, road_test_id: str, drive_log: DriveLog) -> dict[str, FeatureTable]:
+    tracks = tracks_from_log(drive_log)
+    return {"history": extract_history(road_test_id, tracks, ctx.cfg.history),
+            "pedestrian": extract_pedestrian_neighbourhood(road_test_id, tracks, ctx.cfg.pedestrian)}
 
 
 PER_LOG_STAGES: dict[str, PerLogStage] = {
     "annotate": PerLogStage(_annotate_outputs, _annotate_build, "samples_annotated"),
     "extract": PerLogStage(
-        lambda ctx, log: {"history": _hash_history(ctx, log)},
-        lambda ctx, rid, drive_log: {"history": extract_history(rid, tracks_from_log(drive_log), ctx.cfg.history)},
+        lambda ctx, log: {"history": _hash_history(ctx, log), "pedestrian": _hash_pedestrian(ctx, log)},
+        lambda ctx, rid, drive_log: _extract_build(ctx, rid, drive_log),
         "samples_extracted"),
 }
 

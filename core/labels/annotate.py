@@ -32,7 +32,7 @@ DEFAULT_CONFIG = LabelConfig()  # frozen, so one shared default is safe
 class Annotation:
     labels: LabelTable
     lane_features: FeatureTable  # sub-key "lane_sequence"
-    exit_features: FeatureTable  # sub-key "junction_exit"
+    exit_features: FeatureTable  # sub-key "junction"
 
 
 def annotate_labels(

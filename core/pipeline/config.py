@@ -12,6 +12,7 @@ from core.errors import ConfigError
 from core.evaluation.metrics import EvaluationConfig
 from core.features.annotate import AnnotateConfig
 from core.features.history import HistoryConfig
+from core.features.pedestrian import PedestrianNeighbourhoodConfig
 from core.labels.config import LabelConfig
 from core.models.registry import DEFAULT_MODELS, model_class
 from core.pipeline.checks import number, numbers
@@ -41,6 +42,7 @@ class JobConfig:
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     tune: TuneConfig = field(default_factory=TuneConfig)
     labels: LabelConfig = field(default_factory=LabelConfig)
+    pedestrian: PedestrianNeighbourhoodConfig = field(default_factory=PedestrianNeighbourhoodConfig)
     models: tuple[str, ...] = DEFAULT_MODELS
     model_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -66,7 +68,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
     "models": {"kalman": {...}}}. Unknown sections or keys are errors, not silently ignored."""
     overrides = dict(overrides or {})
     sections = {"annotate": AnnotateConfig, "history": HistoryConfig, "evaluation": EvaluationConfig,
-                "tune": TuneConfig, "labels": LabelConfig}
+                "tune": TuneConfig, "labels": LabelConfig, "pedestrian": PedestrianNeighbourhoodConfig}
     unknown = set(overrides) - set(sections) - {"models"}
     if unknown:
         raise ConfigError(f"unknown config section(s) {sorted(unknown)}; known: {sorted([*sections, 'models'])}")
@@ -83,7 +85,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
         model_step = getattr(model.config, "step_s", step_s)
         if model_step != step_s:
             raise ConfigError(f"models.{name}.step_s ({model_step}) must equal annotate.step_s ({step_s})")
-    for section in ("history", "evaluation", "labels"):
+    for section in ("history", "evaluation", "labels", "pedestrian"):
         if built[section].step_s != step_s:
             raise ConfigError(f"{section}.step_s ({built[section].step_s}) must equal annotate.step_s ({step_s})")
     horizon = built["annotate"].horizon_s
@@ -96,7 +98,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
 
 
 def config_from_dict(doc: dict[str, Any]) -> JobConfig:
-    sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune", "labels") if k in doc}
+    sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune", "labels", "pedestrian") if k in doc}
     return job_config(list(doc["models"]), {**sections, "models": doc.get("model_overrides", {})})
 
 

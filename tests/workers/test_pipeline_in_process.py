@@ -111,6 +111,21 @@ def test_redelivered_stages_reuse_their_work_and_one_bundle_is_made(job_id):
     assert state == "succeeded" and bundle_id
     with pytest.raises(Ignore):  # a late redelivery of package after the job ended
         run_stage.run(job_id, "package", 1, True)
+    from storage.blobs import get_blob_store
+    from storage.feature_store import FeatureStore
+
+    with session_scope() as s:
+        job = repo.job_by_id(s, job_id)
+        shas = [repo.log_by_id(s, i).sha256 for i in job.spec["train_log_ids"] + job.spec["eval_log_ids"]]
+    store = FeatureStore(get_blob_store())
+    hashes = {}
+    for sub in ("labels", "history", "pedestrian"):
+        (shard,) = [sh for sh in store.shards(sub, store_hash(store, sub, shas[0]))
+                    if sh.log_sha256 == shas[0]]
+        hashes[sub] = shard.config_hash
+    ds = store.dataset(hashes, shas)  # every sub-key of every log joins on the same keys
+    assert len(ds) == (2 + 3) * 120
+    assert not ds[len(ds) - 1].features["pedestrian"]["neighbour_valid"].any()  # vehicles only
     with session_scope() as s:
         job = repo.job_by_id(s, job_id)
         assert [b.id for b in repo.list_bundles(s, job.area_id)] == [bundle_id]
@@ -138,3 +153,15 @@ def test_parts_of_a_fanned_out_stage_add_up_and_the_stage_waits_for_all(job_id):
         st = repo.stage(s, job_id, "annotate")
         assert st.state == "succeeded" and st.attempts == 1
         assert st.counters["samples_annotated"] == (2 + 3) * 120 and st.counters["logs_total"] == 2
+
+
+def store_hash(store, subkey, log_sha):
+    """The config hash under which `subkey` was stored for a log (read back from the shard index)."""
+    from sqlalchemy import select
+
+    from storage.db import session_scope
+    from storage.models import FeatureShard
+
+    with session_scope() as s:
+        return s.scalar(select(FeatureShard.config_hash).where(
+            FeatureShard.subkey == subkey, FeatureShard.log_sha256 == log_sha))
