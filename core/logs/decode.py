@@ -56,7 +56,7 @@ class ChannelDecoder:
     decode: Decoder
     encoding: str  # "json" or "protobuf"
     # The message type the channel's embedded FileDescriptorSet defines (protobuf channels only): the
-    # columnar reader decodes the wire format itself only where this is the canonical type.
+    # columnar reader decodes a channel in bulk only where this is the canonical type.
     descriptor: Descriptor | None = None
 
 

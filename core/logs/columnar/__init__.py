@@ -3,8 +3,8 @@
 The reference pass (core.logs.reader) decodes message by message into dataclasses and checks each with
 fastjsonschema and core.logs.validate; on a 300 s log that costs several times the bare decode. This
 pass collects each channel's messages, decodes them in bulk (json.loads and itemgetter for JSON,
-core.logs.columnar.wire for protobuf), checks every rule of the contract on the resulting arrays, and
-returns frames and plans backed by those arrays (core.logs.columnar.store).
+upb's parser and column-wise attribute reads for protobuf), checks every rule of the contract on
+the resulting arrays, and returns frames and plans backed by those arrays (core.logs.columnar.store).
 
 It only ever accepts. Its checks are written so that passing them implies passing the reference's,
 with the same values; whatever it cannot vouch for — any rule broken, any input outside what it

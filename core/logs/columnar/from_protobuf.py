@@ -1,18 +1,26 @@
-"""Protobuf channels into arrays, decoded by core.logs.columnar.wire and checked on whole columns.
+"""Protobuf channels into arrays: parsed by the protobuf library (upb) and checked on whole columns.
 
-Only for channels whose embedded schema is the canonical one (same_layout): then field numbers, types
-and presence are known, and the wire decoder's strict subset reads exactly what upb would. A channel
-with another compatible schema (renumbered fields, extra fields) is decoded by the reference decoder.
+Only for channels whose embedded schema is the canonical one (same_layout); a channel with another
+compatible schema (renumbered fields, extra fields) is decoded by the reference decoder.
 
-The messages of a channel are kept as they come and decoded in finish(), all at once: the wire decoder's
-cost is per field position, so one call for the whole channel is what makes it fast.
+Each message is parsed with the class built from the file's embedded descriptor — the very class the
+reference decoder uses (core.logs.decode, through mcap_protobuf), so both read the same values. The
+messages of a channel are kept as bytes and parsed in finish(); the fields are then gathered a column
+at a time over every message of the channel (one C-level attribute read per value, no Python loop
+body), and the contract's rules run on the resulting arrays.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from operator import attrgetter
+from typing import Any
+
 import numpy as np
-from google.protobuf.descriptor import Descriptor, FieldDescriptor
+from google.protobuf import message_factory
+from google.protobuf.descriptor import Descriptor
 from google.protobuf.descriptor_pb2 import DescriptorProto, EnumDescriptorProto, FileDescriptorProto
+from google.protobuf.message import DecodeError
 
 from core.logs.columnar import Undecided
 from core.logs.columnar.checks import increasing_within, starts_of, unique_per_group
@@ -27,9 +35,7 @@ from core.logs.columnar.store import (
     lazy_plans,
     poses,
 )
-from core.logs.columnar.wire import Buffer, Decoded, Field, Kind, Spans, Unsupported, decode
 from core.logs.contract import EgoPose, ObstacleType, PerceptionFrame, PlannedTrajectory
-from core.logs.schemas import MessageKind, message_class
 
 _PB_TYPE_PREFIX = "OBSTACLE_TYPE_"
 _POSE_NUMBERS = ("x", "y", "heading", "vx", "vy")
@@ -69,102 +75,75 @@ def _same_file_rules(embedded: Descriptor, canonical: Descriptor) -> bool:
         theirs.syntax, theirs.edition, theirs.options.features)
 
 
-def _fields(descriptor: Descriptor) -> list[Field]:
-    """The wire decoder's view of a canonical message type."""
-    out = []
-    for f in descriptor.fields:
-        if f.type == FieldDescriptor.TYPE_DOUBLE:
-            kind = Kind.FIXED64
-        elif f.type in (FieldDescriptor.TYPE_INT64, FieldDescriptor.TYPE_ENUM):
-            kind = Kind.VARINT
-        else:  # string, message
-            kind = Kind.LEN
-        out.append(Field(f.number, kind, repeated=f.is_repeated))
-    return out
+def _floats(items: Sequence[Any], name: str) -> np.ndarray:
+    return np.fromiter(map(attrgetter(name), items), dtype=np.float64, count=len(items))
 
 
-def _canonical(kind: MessageKind, *path: str) -> Descriptor:
-    descriptor = message_class(kind).DESCRIPTOR
-    for name in path:
-        descriptor = descriptor.fields_by_name[name].message_type
-    return descriptor
-
-
-def _number(descriptor: Descriptor, name: str) -> int:
-    return descriptor.fields_by_name[name].number
-
-
-def _decode(buffer: Buffer, starts: np.ndarray, ends: np.ndarray, descriptor: Descriptor) -> Decoded:
-    try:
-        return decode(buffer, starts, ends, _fields(descriptor))
-    except Unsupported as exc:
-        raise Undecided(f"protobuf outside the wire decoder's subset: {exc}") from exc
-
-
-def _timestamps(decoded: Decoded, descriptor: Descriptor) -> np.ndarray:
-    # At most 9 varint bytes (wire.Field): never negative, always <= 2^63-1.
-    stamps = decoded.varint[_number(descriptor, "timestamp_ns")]
-    if (np.diff(stamps) <= 0).any():
-        raise Undecided("timestamps are not strictly increasing")
-    return stamps
-
-
-def _finite(values: np.ndarray) -> np.ndarray:
+def _columns(items: Sequence[Any], names: Sequence[str]) -> np.ndarray:
+    """(len(names), len(items)) float64, every value finite."""
+    values = np.stack([_floats(items, name) for name in names]) if items else np.zeros((len(names), 0))
     if not np.isfinite(values).all():
         raise Undecided("a number is not finite")
     return values
 
 
-def _counts(spans: Spans, owners: int) -> np.ndarray:
-    return np.bincount(spans.owner, minlength=owners)
+def _timestamps(messages: Sequence[Any]) -> np.ndarray:
+    # int64 on the wire: at most 2^63-1 by type, but a negative value parses.
+    stamps = np.fromiter(map(attrgetter("timestamp_ns"), messages), dtype=np.int64, count=len(messages))
+    if (stamps < 0).any():
+        raise Undecided("a timestamp is negative")
+    if (np.diff(stamps) <= 0).any():
+        raise Undecided("timestamps are not strictly increasing")
+    return stamps
+
+
+def _counts(containers: Sequence[Any]) -> np.ndarray:
+    return np.fromiter(map(len, containers), dtype=np.int64, count=len(containers))
 
 
 class ProtobufChannel:
     """Messages of one canonical protobuf channel, kept until finish()."""
 
-    def __init__(self) -> None:
+    def __init__(self, descriptor: Descriptor) -> None:
+        self._descriptor = descriptor
+        self._parse = message_factory.GetMessageClass(descriptor).FromString
         self._messages: list[bytes] = []
 
     def add(self, data: bytes) -> None:
         self._messages.append(data)
 
-    def _buffer(self) -> Buffer:
-        return Buffer(self._messages)
+    def _parsed(self) -> list[Any]:
+        try:
+            return list(map(self._parse, self._messages))
+        except DecodeError as exc:
+            raise Undecided(f"a message does not parse: {exc}") from exc
 
 
 class ProtobufFrames(ProtobufChannel):
-    def __init__(self, max_obstacles: int) -> None:
-        super().__init__()
+    def __init__(self, descriptor: Descriptor, max_obstacles: int) -> None:
+        super().__init__(descriptor)
         self._max = max_obstacles
 
     def finish(self) -> list[PerceptionFrame]:
-        buffer = self._buffer()
-        frame_type = _canonical(MessageKind.FRAME)
-        frames = _decode(buffer, buffer.starts, buffer.ends, frame_type)
-        stamps = _timestamps(frames, frame_type)
-        spans = frames.spans[_number(frame_type, "obstacles")]
-        counts = _counts(spans, len(stamps))
+        frames = self._parsed()
+        stamps = _timestamps(frames)
+        per_frame = [frame.obstacles for frame in frames]
+        counts = _counts(per_frame)
         if (counts > self._max).any():
             raise Undecided("too many obstacles")
-        obstacle_type = _canonical(MessageKind.FRAME, "obstacles")
-        obstacles = _decode(buffer, spans.start, spans.end, obstacle_type)
-        n = len(spans.start)
-        track_id_spans = obstacles.spans[_number(obstacle_type, "track_id")]
-        # proto3 does not write an empty string, so an obstacle without the field has an empty id.
-        if len(track_id_spans.start) != n or (track_id_spans.end == track_id_spans.start).any():
+        obstacles = [o for container in per_frame for o in container]
+        track_ids = list(map(attrgetter("track_id"), obstacles))
+        if not all(track_ids):
             raise Undecided("a track_id is empty")
-        try:
-            track_ids, id_codes = buffer.text(track_id_spans)
-        except Unsupported as exc:
-            raise Undecided(str(exc)) from exc
-        codes = _type_codes(obstacles.varint[_number(obstacle_type, "type")], obstacle_type)
-        values = _finite(np.stack([obstacles.fixed64[_number(obstacle_type, k)] for k in OBSTACLE_NUMBERS]))
+        starts = starts_of(counts)
+        if not unique_per_group(track_ids, starts):
+            raise Undecided("a track_id repeats within a frame")
+        numbers = np.fromiter(map(attrgetter("type"), obstacles), dtype=np.int64, count=len(obstacles))
+        codes = _type_codes(numbers, self._descriptor.fields_by_name["obstacles"].message_type)
+        values = _columns(obstacles, OBSTACLE_NUMBERS)
         if (values[5:7] < 0).any():
             raise Undecided("a length or width is negative")
-        starts = starts_of(counts)
-        if not unique_per_group(id_codes, starts):
-            raise Undecided("a track_id repeats within a frame")
-        polygons = _polygons(buffer, obstacles.spans[_number(obstacle_type, "polygon")], n)
+        polygons = _polygons([o.polygon for o in obstacles])
         return lazy_frames(stamps.tolist(), ObstacleColumns(starts, track_ids, codes, values, polygons))
 
 
@@ -184,35 +163,26 @@ def _type_codes(numbers: np.ndarray, obstacle_type: Descriptor) -> np.ndarray:
     return codes
 
 
-def _polygons(buffer: Buffer, spans: Spans, n_obstacles: int) -> dict[int, Polygon]:
-    if not len(spans.owner):
-        return {}
-    counts = _counts(spans, n_obstacles)
+def _polygons(per_obstacle: Sequence[Any]) -> dict[int, Polygon]:
+    counts = _counts(per_obstacle)
     if ((counts > 0) & (counts < 3)).any():
         raise Undecided("a polygon has fewer than 3 points")
-    point_type = _canonical(MessageKind.FRAME, "obstacles", "polygon")
-    points = _decode(buffer, spans.start, spans.end, point_type)
-    xs = _finite(points.fixed64[_number(point_type, "x")]).tolist()
-    ys = _finite(points.fixed64[_number(point_type, "y")]).tolist()
     out: dict[int, Polygon] = {}
-    starts = starts_of(counts).tolist()
     for row in np.flatnonzero(counts).tolist():
-        lo, hi = starts[row], starts[row + 1]
-        out[row] = tuple(zip(xs[lo:hi], ys[lo:hi], strict=True))
+        points = list(per_obstacle[row])
+        xy = _columns(points, ("x", "y")).tolist()
+        out[row] = tuple(zip(xy[0], xy[1], strict=True))
     return out
 
 
 class ProtobufPlans(ProtobufChannel):
     def finish(self) -> list[PlannedTrajectory]:
-        buffer = self._buffer()
-        plan_type = _canonical(MessageKind.PLAN)
-        plans = _decode(buffer, buffer.starts, buffer.ends, plan_type)
-        stamps = _timestamps(plans, plan_type)
-        spans = plans.spans[_number(plan_type, "points")]
-        point_type = _canonical(MessageKind.PLAN, "points")
-        points = _decode(buffer, spans.start, spans.end, point_type)
-        values = _finite(np.stack([points.fixed64[_number(point_type, k)] for k in POINT_NUMBERS]))
-        starts = starts_of(_counts(spans, len(stamps)))
+        plans = self._parsed()
+        stamps = _timestamps(plans)
+        per_plan = [plan.points for plan in plans]
+        points = [p for container in per_plan for p in container]
+        values = _columns(points, POINT_NUMBERS)
+        starts = starts_of(_counts(per_plan))
         if not increasing_within(values[0], starts):
             raise Undecided("relative_time_s is not strictly increasing within a plan")
         return lazy_plans(stamps.tolist(), PlanColumns(starts, values))
@@ -220,9 +190,6 @@ class ProtobufPlans(ProtobufChannel):
 
 class ProtobufPoses(ProtobufChannel):
     def finish(self) -> list[EgoPose]:
-        buffer = self._buffer()
-        pose_type = _canonical(MessageKind.POSE)
-        decoded = _decode(buffer, buffer.starts, buffer.ends, pose_type)
-        stamps = _timestamps(decoded, pose_type)
-        values = _finite(np.stack([decoded.fixed64[_number(pose_type, k)] for k in _POSE_NUMBERS]))
-        return poses(stamps.tolist(), values)
+        messages = self._parsed()
+        stamps = _timestamps(messages)
+        return poses(stamps.tolist(), _columns(messages, _POSE_NUMBERS))

@@ -162,5 +162,7 @@ def _bulk(kind: MessageKind, decoder: ChannelDecoder, max_obstacles: int) -> Col
                 MessageKind.PLAN: JsonPlans}[kind]()
     if decoder.descriptor is None or not same_layout(decoder.descriptor, message_class(kind).DESCRIPTOR):
         return None
-    return {MessageKind.FRAME: lambda: ProtobufFrames(max_obstacles), MessageKind.POSE: ProtobufPoses,
-            MessageKind.PLAN: ProtobufPlans}[kind]()
+    descriptor = decoder.descriptor
+    return {MessageKind.FRAME: lambda: ProtobufFrames(descriptor, max_obstacles),
+            MessageKind.POSE: lambda: ProtobufPoses(descriptor),
+            MessageKind.PLAN: lambda: ProtobufPlans(descriptor)}[kind]()

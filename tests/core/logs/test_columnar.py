@@ -215,14 +215,14 @@ def _frames_with(obstacle: bytes) -> list[bytes]:
         (obstacle_bytes(x=-0.0), True, True),
         (obstacle_bytes(track_id="é" .encode() * 100), True, True),  # two-byte length varint
         (obstacle_bytes().replace(tag(2, 0) + b"\x01", tag(2, 0) + b"\x81\x80\x00"), True, True),  # overlong 1
-        (obstacle_bytes(extra=f64(3, 9.0)), False, True),  # repeated singular: upb keeps the last
-        (obstacle_bytes(extra=tag(15, 0) + varint(3)), False, True),  # unknown field: upb keeps it aside
+        (obstacle_bytes(extra=f64(3, 9.0)), True, True),  # repeated singular: upb keeps the last
+        (obstacle_bytes(extra=tag(15, 0) + varint(3)), True, True),  # unknown field: upb keeps it aside
         (obstacle_bytes(extra=nested(10, f64(1, 1.0) + f64(2, 2.0)) * 3), True, True),  # polygon
         (obstacle_bytes(extra=nested(10, f64(1, 1.0)) * 2), False, False),  # polygon of 2 points
         (obstacle_bytes(extra=nested(10, f64(1, math.nan) + f64(2, 2.0)) * 3), False, False),
         (obstacle_bytes(type_number=0), False, False),
         (obstacle_bytes(type_number=7), False, False),
-        (obstacle_bytes(type_number=2**32 + 1), False, True),  # upb truncates to int32: 1, a vehicle
+        (obstacle_bytes(type_number=2**32 + 1), True, True),  # upb truncates to int32: 1, a vehicle
         (obstacle_bytes(track_id=b""), False, False),
         (obstacle_bytes(track_id=b"a"), False, False),  # repeats the frame's other obstacle
         (obstacle_bytes(track_id=b"\xff\xfe"), False, False),  # not UTF-8: upb refuses the message
@@ -295,7 +295,7 @@ def _write_pb_log(path: Path, messages: dict[str, list[bytes]]) -> Path:
 
 
 def test_protobuf_schema_other_than_the_canonical_is_read_by_reference(tmp_path):
-    # A compatible schema with an extra field: the wire decoder does not apply, the per-message
+    # A compatible schema with an extra field: the bulk decoder does not apply, the per-message
     # reference decoder inside the fast pass does, and the log reads the same.
     from google.protobuf.descriptor_pb2 import FieldDescriptorProto, FileDescriptorSet
 
