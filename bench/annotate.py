@@ -14,33 +14,18 @@ from __future__ import annotations
 import argparse
 import cProfile
 import json
-import os
-import platform
 import pstats
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from machine import describe
 
 from core.importers.commonroad_scenarios import import_commonroad
 from core.labels import LabelConfig, annotate_with_features, label_statistics
 from core.logs.reader import read_log
 from core.maps.index import MapIndex
 from core.maps.json_format import parse_lane_graph_json
-
-
-def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.machine()}, "
-            f"Python {platform.python_version()}, numpy {np.__version__}")
 
 
 def main() -> None:
@@ -80,7 +65,7 @@ def main() -> None:
         pstats.Stats(prof).sort_stats("cumulative").print_stats(25)
 
     n_logs = sum(len(logs) for _, _, _, logs in work)
-    print(f"machine: {_machine()}")
+    print(f"machine: {describe()}")
     print(f"{len(files)} scenarios → {len(work)} areas, {n_logs} logs, {n_samples:,} obstacle samples")
     print(f"cold (geometry caches built)  {cold:6.2f} s  {n_samples / cold:10,.0f} obstacle-timestamps/s")
     best = min(warm) if warm else cold

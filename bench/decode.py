@@ -39,6 +39,7 @@ from typing import Any
 import google.protobuf
 import mcap
 import numpy as np
+from machine import cpu_model
 from mcap.decoder import DecoderFactory
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
@@ -90,13 +91,6 @@ def best_times(path: Path, repeat: int) -> dict[str, float]:
             case(path)
             best[name] = min(best[name], time.perf_counter() - start)
     return best
-
-
-def cpu_model() -> str:
-    cpuinfo = Path("/proc/cpuinfo")
-    lines = cpuinfo.read_text(encoding="utf-8").splitlines() if cpuinfo.exists() else []
-    models = [line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")]
-    return models[0] if models else platform.processor() or "unknown CPU"
 
 
 def main() -> None:

@@ -9,12 +9,11 @@ samples per second. Figures go to docs/benchmarks.md with the machine they ran o
 from __future__ import annotations
 
 import argparse
-import platform
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from machine import describe
 
 from core.features.annotate import annotate_tracks
 from core.features.history import extract_history
@@ -60,8 +59,7 @@ def main() -> None:
         models = build_models(cfg)
         evaluate_models(cfg, models, data)
         t_eval = time.perf_counter() - t
-    print(f"machine: {platform.machine()} {platform.processor() or ''} python {platform.python_version()}, "
-          f"numpy {np.__version__}")
+    print(f"machine: {describe()}")
     print(f"{len(files)} scenarios → {len(areas)} areas, {len(logs)} logs, {samples} obstacle samples; "
           f"import {t_import:.2f} s")
     for step, secs in timings.items():

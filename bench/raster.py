@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import platform
 import tempfile
 import time
 from collections.abc import Callable
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from machine import describe
 
 from core.importers.commonroad_scenarios import import_commonroad
 from core.logs.reader import read_log
@@ -36,18 +36,6 @@ from core.raster.vector_baseline import render_vector_baseline
 
 N_AGENTS = 30
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ngsim"
-
-
-def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{platform.platform()}, {cpu}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}"
 
 
 def pin_one_core() -> None:
@@ -269,7 +257,7 @@ def main() -> None:
     parser.add_argument("--png", type=Path, default=None, help="write example rasters here")
     args = parser.parse_args()
     pin_one_core()
-    print(f"machine: {machine()}; OpenCV {cv2.__version__}, {cv2.getNumThreads()} thread")
+    print(f"machine: {describe()}; OpenCV {cv2.__version__}, {cv2.getNumThreads()} thread")
     config = RasterConfig()
     print("config:", {k: v for k, v in dataclasses.asdict(config).items() if not k.endswith("_bgr")})
     with tempfile.TemporaryDirectory() as tmp:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import signal
 import socket
 import subprocess
@@ -23,6 +22,7 @@ import uuid
 from pathlib import Path
 
 import httpx
+from machine import describe
 
 from api.cli.client import FleetcastClient
 
@@ -138,8 +138,7 @@ def main() -> None:
             made = generate_demo_area(tmp / "data", n_logs=args.sim_logs, duration_s=args.sim_duration_s,
                                       encoding="protobuf")
             logs, map_path = made["logs"], made["map"]
-        cpu = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")), "?")
-        print(f"machine: {platform.machine()} {cpu}, {os.cpu_count()} cores; backend {args.backend}; "
+        print(f"machine: {describe()}; backend {args.backend}; "
               f"{args.source}: {len(logs)} logs")
         results = {n: run_once(n, args.backend, logs, map_path, tmp) for n in (1, 2)}
     stages = ["annotate", "extract", "train", "tune", "evaluate", "package", "job_total"]

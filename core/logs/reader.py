@@ -15,14 +15,14 @@ import os
 from collections import Counter
 from typing import IO, Any
 
-from mcap.records import Channel, DataEnd, Footer, McapRecord, Message, Schema
+from mcap.records import Channel, Message
 
 from core.errors import ConfigError, LogRejected
 from core.logs.columnar import Undecided
 from core.logs.columnar.reading import read_columnar
 from core.logs.contract import DriveLog, LogMetadata, ObstacleType, Topics
 from core.logs.decode import Decoder, make_decoder
-from core.logs.records import check_end, records
+from core.logs.records import RecordPass, check_end, records
 from core.logs.schemas import MessageKind
 from core.logs.tracks import track_types
 from core.logs.validate import (
@@ -104,34 +104,19 @@ def _kinds(topics: Topics, file: str) -> dict[str, MessageKind]:
     }
 
 
-class _Reading:
+class _Reading(RecordPass):
     """The state of one pass: schemas and channels seen so far, one decoder per channel, and the
     decoded messages with the per-topic checks (count limit, strictly increasing time)."""
 
     def __init__(self, file: str, topics: Topics, limits: LogLimits) -> None:
         self.file, self.topics, self.limits = file, topics, limits
         self.kinds = _kinds(topics, file)
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, Channel] = {}
+        super().__init__()
         self.decoders: dict[int, Decoder] = {}
         self.counts: Counter[str] = Counter()
         self.last_ns: dict[str, int] = {}
-        self.footer: Footer | None = None
-        self.data_end = False
         self.log = DriveLog(frames=[])
         self.metadata: list[LogMetadata] = []
-
-    def add(self, record: McapRecord) -> None:
-        if isinstance(record, Message):
-            self._message(record)
-        elif isinstance(record, Channel):
-            self.channels[record.id] = record
-        elif isinstance(record, Schema):
-            self.schemas[record.id] = record
-        elif isinstance(record, DataEnd):
-            self.data_end = True
-        elif isinstance(record, Footer):
-            self.footer = record
 
     def _reject(self, message: str, topic: str | None = None, index: int | None = None,
                 field: str | None = None) -> LogRejected:

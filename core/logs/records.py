@@ -22,7 +22,7 @@ from mcap.exceptions import (
     RecordLengthLimitExceeded,
     UnsupportedCompressionError,
 )
-from mcap.records import Footer, McapRecord
+from mcap.records import Channel, DataEnd, Footer, McapRecord, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 
 from core.errors import LogRejected
@@ -119,3 +119,29 @@ def check_end(stream: IO[bytes], file: str, footer: Footer | None, data_end: boo
             f"MCAP file is corrupt: summary CRC {crc:#010x} does not match the footer's "
             f"{footer.summary_crc:#010x}", file=file, offset=start,
         )
+
+
+class RecordPass:
+    """What both reading passes share: the schemas and channels seen so far and the end-of-file state.
+    A pass overrides `_message`."""
+
+    def __init__(self) -> None:
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.footer: Footer | None = None
+        self.data_end = False
+
+    def add(self, record: McapRecord) -> None:
+        if isinstance(record, Message):
+            self._message(record)
+        elif isinstance(record, Channel):
+            self.channels[record.id] = record
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = record
+        elif isinstance(record, DataEnd):
+            self.data_end = True
+        elif isinstance(record, Footer):
+            self.footer = record
+
+    def _message(self, record: Message) -> None:
+        raise NotImplementedError

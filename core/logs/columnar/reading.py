@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections import Counter
 from typing import IO, Any, Protocol
 
-from mcap.records import Channel, DataEnd, Footer, Message, Schema
+from mcap.records import Channel, Message
 
 from core.errors import ConfigError
 from core.logs.columnar import Undecided
@@ -15,7 +15,7 @@ from core.logs.columnar.from_json import JsonFrames, JsonPlans, JsonPoses
 from core.logs.columnar.from_protobuf import ProtobufFrames, ProtobufPlans, ProtobufPoses, same_layout
 from core.logs.contract import DriveLog, Topics
 from core.logs.decode import ChannelDecoder, channel_decoder
-from core.logs.records import check_end, records
+from core.logs.records import RecordPass, check_end, records
 from core.logs.schemas import MessageKind, message_class
 from core.logs.validate import (
     ContractError,
@@ -71,7 +71,7 @@ def read_columnar(stream: IO[bytes], file: str, topics: Topics, limits: LogLimit
     return reading.finish()
 
 
-class _Reading:
+class _Reading(RecordPass):
     def __init__(self, topics: Topics, limits: LogLimits) -> None:
         try:
             check_topics(topics)
@@ -84,25 +84,10 @@ class _Reading:
             topics.plan: MessageKind.PLAN,
             topics.metadata: MessageKind.METADATA,
         }
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, Channel] = {}
+        super().__init__()
         self.collectors: dict[int, Collector] = {}  # by channel id
         self.topic_channel: dict[str, int] = {}
         self.counts: Counter[str] = Counter()
-        self.footer: Footer | None = None
-        self.data_end = False
-
-    def add(self, record: Any) -> None:
-        if isinstance(record, Message):
-            self._message(record)
-        elif isinstance(record, Channel):
-            self.channels[record.id] = record
-        elif isinstance(record, Schema):
-            self.schemas[record.id] = record
-        elif isinstance(record, DataEnd):
-            self.data_end = True
-        elif isinstance(record, Footer):
-            self.footer = record
 
     def _message(self, record: Message) -> None:
         channel = self.channels.get(record.channel_id)
