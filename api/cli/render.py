@@ -62,6 +62,14 @@ def print_report(report: dict) -> None:
             for m in res[subset]:
                 table.add_row(model, f"{m['horizon_s']:g} s", _fmt(m["ade_m"]), _fmt(m["fde_m"]), str(m["count"]))
         console.print(table)
+    labels = report.get("labels", {})
+    if "behaviour" in labels:
+        counts = ", ".join(f"{k} {v}" for k, v in sorted(labels["behaviour"].items()) if v)
+        console.print(f"Automatic labels on {labels['samples']} obstacle samples — behaviour: {counts}; "
+                      f"priority: " + ", ".join(f"{k} {v}" for k, v in labels["priority"].items() if v)
+                      + f"; valid lane assignment {labels['lane_valid_share']:.1%}")
+    elif "skipped" in labels:
+        console.print(f"Labels: {labels['skipped']}")
     for model, t in report.get("tuning", {}).items():
         if "chosen" in t:
             edge = " — at the edge of the grid; consider widening it" if t.get("at_grid_edge") else ""

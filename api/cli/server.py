@@ -88,16 +88,43 @@ def serve(
         print(token, flush=True)  # plain print: a terminal-width wrap must never split the key
     proc = None
     if worker:
-        proc = subprocess.Popen(worker_command("cpu,gpu", concurrency, "warning", quiet=True), env=os.environ.copy())
+        proc = subprocess.Popen(worker_command("cpu,gpu", concurrency, "warning", quiet=True), env=os.environ.copy(),
+                                preexec_fn=_die_with_parent)
+
+        def stop(signum: int, _frame: object) -> None:
+            # uvicorn restores this handler after its own shutdown and re-raises the signal, so this is
+            # where the embedded worker is stopped; a `finally` would never run.
+            _stop_worker(proc)
+            sys.exit(128 + signum)
+
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)
     try:
         uvicorn.run("api.app:app", host=host, port=port, log_level="warning")
     finally:
         if proc is not None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            _stop_worker(proc)
+
+
+def _stop_worker(proc: subprocess.Popen) -> None:
+    if proc.poll() is not None:
+        return
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def _die_with_parent() -> None:
+    """Linux: the embedded worker gets SIGTERM when `serve` dies, even by SIGKILL."""
+    import ctypes
+
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass  # not Linux: the signal handlers above still stop the worker on a normal stop
 
 
 def worker(

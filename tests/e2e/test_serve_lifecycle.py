@@ -1,0 +1,41 @@
+"""Stopping `fleetcast serve` stops its embedded worker too: no orphaned worker keeps running."""
+
+import os
+import signal
+import subprocess
+
+import pytest
+
+from tests.support import free_port, start_service, wait_for, wait_http_ready
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(p) for p in out]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie still answers kill(0); it no longer runs.
+    with open(f"/proc/{pid}/stat") as fh:
+        return fh.read().split()[2] != "Z"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_the_embedded_worker_stops_with_serve(tmp_path, sig):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
+    env["FLEETCAST_HOME_DIR"] = str(tmp_path / "home")
+    port = free_port()
+    proc = start_service(env, port, tmp_path / "serve.log")
+    try:
+        wait_http_ready(f"http://127.0.0.1:{port}", proc, tmp_path / "serve.log")
+        workers = wait_for(lambda: _children(proc.pid), 30, "the embedded worker process")
+        os.kill(proc.pid, sig)  # the serve process alone, not its process group
+        proc.wait(timeout=60)
+        wait_for(lambda: not any(_alive(w) for w in workers), 60, "the worker to exit")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
