@@ -51,7 +51,8 @@ class FeatureTable:
         except KeyError as e:
             raise FleetcastError("feature key missing from table", road_test_id=self.road_test_id, key=str(e)) from e
 
-    def to_bytes(self) -> bytes:
+    def to_bytes(self, extra: dict[str, np.ndarray] | None = None) -> bytes:
+        """The shard format of docs/feature-store.md; `extra` entries (names starting "__") ride along."""
         buf = io.BytesIO()
         arrays = {f"col__{k}": v for k, v in self.columns.items()}
         np.savez_compressed(
@@ -59,6 +60,7 @@ class FeatureTable:
             __road_test_id=np.array(self.road_test_id),
             __obstacle_ids=self.obstacle_ids.astype(str),
             __timestamps_ns=self.timestamps_ns.astype(np.int64),
+            **(extra or {}),
             **arrays,
         )
         return buf.getvalue()

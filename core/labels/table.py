@@ -49,18 +49,8 @@ class LabelTable(FeatureTable):
         t = FeatureTable.take(self, index)
         return LabelTable(t.road_test_id, t.obstacle_ids, t.timestamps_ns, t.columns, self.side)
 
-    def to_bytes(self) -> bytes:
-        buf = io.BytesIO()
-        arrays = {f"col__{k}": v for k, v in self.columns.items()}
-        np.savez_compressed(
-            buf,
-            __road_test_id=np.array(self.road_test_id),
-            __obstacle_ids=self.obstacle_ids.astype(str),
-            __timestamps_ns=self.timestamps_ns.astype(np.int64),
-            __side_table=np.array(self.side.to_json()),
-            **arrays,
-        )
-        return buf.getvalue()
+    def to_bytes(self, extra: dict[str, np.ndarray] | None = None) -> bytes:
+        return FeatureTable.to_bytes(self, {**(extra or {}), "__side_table": np.array(self.side.to_json())})
 
     @classmethod
     def from_bytes(cls, data: bytes) -> LabelTable:
