@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -21,19 +20,13 @@ import time
 import uuid
 from pathlib import Path
 
-import httpx
 from machine import describe
 
 from api.cli.client import FleetcastClient
+from api.cli.demo import free_port, wait_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "api.cli.main"]
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _env(home: Path, backend: str, db: str) -> dict[str, str]:
@@ -76,7 +69,7 @@ def run_once(workers: int, backend: str, logs: list[Path], map_path: Path, tmp: 
     subprocess.run([*CLI, "migrate"], env=env, cwd=ROOT, check=True, capture_output=True)
     key = subprocess.run([*CLI, "keys", "create", "--role", "admin", "--areas", "*"], env=env, cwd=ROOT,
                          check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1]
-    port = _port()
+    port = free_port()
     procs = [_spawn([*CLI, "serve", "--port", str(port), "--no-worker", "--no-migrate"], env, tmp / "api.log")]
     # BENCH_WORKER_LOGLEVEL=info and BENCH_LOG_DIR=... keep the workers' task logs to see who ran what.
     level = os.environ.get("BENCH_WORKER_LOGLEVEL", "warning")
@@ -86,13 +79,7 @@ def run_once(workers: int, backend: str, logs: list[Path], map_path: Path, tmp: 
                             log_dir / f"worker{workers}-{i}.log"))
     try:
         url = f"http://127.0.0.1:{port}"
-        for _ in range(200):
-            try:
-                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.2)
+        wait_ready(url, procs[0])
         c = FleetcastClient(url, key)
         c.ensure_area("bench", [[0, 0], [0.01, 0], [0.01, 0.01]], (0.005, 0.005))
         c.upload_map("bench", map_path)

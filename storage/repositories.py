@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from datetime import datetime
 from typing import Any
 
 from sqlalchemy import func, select, update
@@ -264,9 +263,3 @@ def fail_interrupted_jobs(session: Session, reason: str) -> int:
         set_job_state(session, st.job_id, "failed", reason=f"stage {st.name} failed: {reason}",
                       only_from=("queued", "running"))
     return len({st.job_id for st in stages})
-
-
-def stale_running_stages(session: Session, older_than: datetime) -> list[JobStage]:
-    return list(session.scalars(
-        select(JobStage).where(JobStage.state == "running", JobStage.heartbeat_at < older_than)
-    ))

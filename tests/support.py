@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -62,11 +63,9 @@ def wait_http_ready(url: str, proc: subprocess.Popen, log_path: Path, timeout_s:
 
 
 def free_port() -> int:
-    import socket
+    from api.cli.demo import free_port as _free_port
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return _free_port()
 
 
 def straight_line_log(path: Path, n_tracks: int = 4, seconds: float = 12.0, road_test_id: str = "rt",
@@ -111,3 +110,18 @@ def raw_json_log(path: Path, frames: list[dict], topic: str = "/perception/obsta
 def obstacle_dict(track_id: str, x: float, y: float = 0.0, vx: float = 3.0) -> dict:
     return {"track_id": track_id, "type": "vehicle", "x": x, "y": y, "heading": 0.0, "vx": vx, "vy": 0.0,
             "length": 4.5, "width": 1.8}
+
+
+@dataclass
+class ArrayTrack:
+    """A hand-built track with the fields of core.logs.tracks.Track that features read."""
+
+    timestamps_ns: Any
+    x: Any
+    y: Any
+    heading: Any
+    vx: Any
+    vy: Any
+    type: str
+    length: float = 1.0
+    width: float = 1.0

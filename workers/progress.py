@@ -34,9 +34,3 @@ class StageProgress:
             if repo.job_state(s, self.job_id) == "cancelled":
                 raise JobCancelled("job was cancelled", job=self.job_id, stage=self.stage)
             repo.set_stage_progress(s, self.job_id, self.stage, fraction, dict(self.counters))
-
-    def scaled(self, start: float, end: float):  # noqa: ANN201 - returns a progress callback
-        """A callback mapping a sub-step's 0..1 onto [start, end] of this stage."""
-        def report(fraction: float, counters: dict[str, Any] | None = None) -> None:
-            self(start + (end - start) * fraction, counters)
-        return report

@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import typer
 from rich.console import Console
@@ -181,8 +180,3 @@ def keys_revoke(key: str = typer.Argument(..., help="Key id or prefix")) -> None
     with session_scope() as s:
         row = revoke_key(s, key)
         console.print(f"revoked key {row.id} ({row.prefix})")
-
-
-def default_key(settings_home: Path) -> str | None:
-    path = settings_home / "admin-key.txt"
-    return path.read_text().strip() if path.exists() else None

@@ -72,14 +72,6 @@ class FeatureTable:
             return cls(str(z["__road_test_id"]), z["__obstacle_ids"], z["__timestamps_ns"], cols)
 
 
-def concat(tables: list[FeatureTable]) -> dict[str, np.ndarray]:
-    """Stack the columns of several tables (e.g. all training logs) into one set of arrays."""
-    if not tables:
-        return {}
-    names = tables[0].columns.keys()
-    return {n: np.concatenate([t.columns[n] for t in tables]) for n in names}
-
-
 def per_track_table(
     road_test_id: str,
     tracks: Mapping[str, Any],

@@ -1,7 +1,6 @@
 """Pedestrian neighbourhood features on hand-built tracks whose answers can be worked out on paper."""
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -14,31 +13,22 @@ from core.features.pedestrian import (
     PedestrianNeighbourhoodConfig,
     extract_pedestrian_neighbourhood,
 )
+from tests.support import ArrayTrack
 
 T0_NS = 10**9
 STEP_NS = 100_000_000
 VEHICLE, PEDESTRIAN, BICYCLE = TYPE_CODES["vehicle"], TYPE_CODES["pedestrian"], TYPE_CODES["bicycle"]
 
 
-@dataclass
-class _Track:
-    timestamps_ns: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    vx: np.ndarray
-    vy: np.ndarray
-    type: str
-    length: float = 1.0
-    width: float = 1.0
 
 
-def track(kind: str, steps, x, y, heading=0.0) -> _Track:
+
+def track(kind: str, steps, x, y, heading=0.0) -> ArrayTrack:
     """Samples at T0 + step * 100 ms; x, y, heading: a number or one value per step."""
     steps = np.asarray(steps)
     n = len(steps)
     full = [np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)).copy() for v in (x, y, heading)]
-    return _Track(T0_NS + steps * STEP_NS, full[0], full[1], full[2], np.zeros(n), np.zeros(n), kind)
+    return ArrayTrack(T0_NS + steps * STEP_NS, full[0], full[1], full[2], np.zeros(n), np.zeros(n), kind)
 
 
 def row(table, track_id: str, step: int) -> int:

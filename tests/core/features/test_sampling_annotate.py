@@ -1,4 +1,3 @@
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -6,25 +5,13 @@ from core.features.annotate import AnnotateConfig, annotate_tracks
 from core.features.history import HistoryConfig, extract_history
 from core.features.sampling import sample_track
 from core.features.table import FeatureTable
+from tests.support import ArrayTrack
 
 
-@dataclass
-class _Track:
-    timestamps_ns: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    vx: np.ndarray
-    vy: np.ndarray
-    type: str
-    length: float
-    width: float
-
-
-def _line_track(n: int, vx: float = 2.0, dt_s: float = 0.1, t0_ns: int = 10**9) -> _Track:
+def _line_track(n: int, vx: float = 2.0, dt_s: float = 0.1, t0_ns: int = 10**9) -> ArrayTrack:
     t = t0_ns + (np.arange(n) * dt_s * 1e9).astype(np.int64)
     x = np.arange(n) * dt_s * vx
-    return _Track(t, x, np.zeros(n), np.zeros(n), np.full(n, vx), np.zeros(n), "vehicle", 4.5, 1.8)
+    return ArrayTrack(t, x, np.zeros(n), np.zeros(n), np.full(n, vx), np.zeros(n), "vehicle", 4.5, 1.8)
 
 
 def test_sample_track_interpolates_and_refuses_to_bridge_gaps():
@@ -71,7 +58,7 @@ def test_relative_history_is_in_the_obstacle_frame():
     n = 30
     t = 10**9 + (np.arange(n) * 1e8).astype(np.int64)
     y = np.arange(n) * 0.2
-    tr = _Track(t, np.full(n, 5.0), y, np.full(n, np.pi / 2), np.zeros(n), np.full(n, 2.0), "vehicle", 4.5, 1.8)
+    tr = ArrayTrack(t, np.full(n, 5.0), y, np.full(n, np.pi / 2), np.zeros(n), np.full(n, 2.0), "vehicle", 4.5, 1.8)
     table = extract_history("rt", {"a": tr}, HistoryConfig(history_steps=20))
     rel, ok = table.columns["history_rel_xy"][25], table.columns["history_valid"][25]
     np.testing.assert_allclose(rel[-1], [0.0, 0.0], atol=1e-12)
@@ -86,6 +73,6 @@ def test_heading_history_does_not_jump_at_the_seam():
     t = 10**9 + (np.arange(n) * 1e8).astype(np.int64)
     heading = np.pi - 0.01 + np.arange(n) * 0.002  # crosses +π, stored wrapped to -π
     wrapped = np.angle(np.exp(1j * heading))
-    tr = _Track(t, np.zeros(n), np.zeros(n), wrapped, np.zeros(n), np.zeros(n), "vehicle", 4.5, 1.8)
+    tr = ArrayTrack(t, np.zeros(n), np.zeros(n), wrapped, np.zeros(n), np.zeros(n), "vehicle", 4.5, 1.8)
     rel = extract_history("rt", {"a": tr}).columns["history_rel_heading"][24]
     np.testing.assert_allclose(rel[-5:], [-0.008, -0.006, -0.004, -0.002, 0.0], atol=1e-9)
