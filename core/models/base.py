@@ -34,13 +34,37 @@ class TrajectoryPrediction:
 
 
 @dataclass(slots=True)
+class ClassPrediction:
+    """Probabilities over a row's candidate classes (junction exits, lane sequences); masked-out
+    candidates have probability 0 and every row with any candidate sums to 1."""
+
+    probabilities: np.ndarray  # (N, K) float64
+    mask: np.ndarray  # (N, K) bool: the candidate exists
+
+
+@dataclass(slots=True)
 class TrainingData:
-    """Model inputs by sub-key plus the aligned future labels, rows in the same order."""
+    """Model inputs by sub-key plus the aligned future labels, rows in the same order.
+
+    `keys` holds the paper's feature key per row (road_test_id, obstacle_id, timestamp_ns) and
+    `log_index` the row's log (validation splits hold out whole logs); `rasters` renders the
+    `semantic_map` sub-key of a row on demand (core.raster.source.SceneRasterSource) when the area has
+    a map; `labels` carries the scene-label columns where they exist (behaviour, exits, sequences)."""
 
     features: dict[str, dict[str, np.ndarray]]
     future_xy: np.ndarray  # (N, T, 2)
     future_valid: np.ndarray  # (N, T)
     step_s: float
+    keys: dict[str, np.ndarray] | None = None
+    log_index: np.ndarray | None = None
+    rasters: Any = None
+    labels: dict[str, np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return len(self.future_xy)
+
+    def groups(self) -> np.ndarray:
+        return self.log_index if self.log_index is not None else np.zeros(len(self), np.int64)
 
 
 class PredictionModel(ABC):
@@ -73,6 +97,27 @@ class PredictionModel(ABC):
     @abstractmethod
     def predict(self, features: dict[str, dict[str, np.ndarray]], steps: int) -> TrajectoryPrediction:
         """Predict `steps` future points for every row of the consumed feature sub-keys."""
+
+    def predict_data(self, data: TrainingData, steps: int) -> TrajectoryPrediction:
+        """Predict for every row of `data`; models that need more than the feature columns (a raster
+        rendered per row) override this."""
+        return self.predict(data.features, steps)
+
+    def applies_to(self, data: TrainingData) -> np.ndarray:
+        """Rows this model predicts for (a pedestrian model: pedestrians only); all by default."""
+        return np.ones(len(data), dtype=bool)
+
+    def artifacts(self) -> dict[str, bytes]:
+        """Binary files beside the JSON export (weights, ONNX graphs); none for the analytic baselines."""
+        return {}
+
+    def load_artifacts(self, files: dict[str, bytes]) -> None:
+        if files:
+            raise ConfigError("model has no binary artifacts to load", model=self.name, files=sorted(files))
+
+    def warm_start_from(self, other: PredictionModel) -> bool:
+        """Start training from another bundle's model of the same kind; False where not supported."""
+        return False
 
     def export(self, path: Path) -> Path:
         doc = {

@@ -1,0 +1,270 @@
+"""The one training loop every learned model uses: AdamW with a one-cycle LR schedule, early stopping on
+a validation split (by log), seeded and reproducible on CPU; CUDA with bf16 autocast when available.
+
+A model supplies its network, a batched dataset and a loss; the loop owns devices, schedules, progress
+and the best-so-far weights.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import random
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from core.errors import ConfigError
+from core.pipeline.checks import number
+
+Batch = dict[str, torch.Tensor]
+# loss_fn(module, batch) -> (mean loss over the batch's supervised elements, number of samples)
+LossFn = Callable[[nn.Module, Batch], tuple[torch.Tensor, int]]
+# progress(fraction done, counters) — the worker turns this into the job's progress and heartbeat
+Progress = Callable[[float, dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Fields every learned model's config carries (flattened into it so the jobs API can override any)."""
+
+    epochs: int = 20
+    batch_size: int = 64
+    learning_rate: float = 2e-3
+    weight_decay: float = 1e-4
+    patience: int = 4  # epochs without validation improvement before stopping
+    validation_fraction: float = 0.2  # of the training logs, held out for early stopping
+    max_train_samples: int = 0  # 0: all; else a seeded random subset per epoch (bounds CPU time)
+    grad_clip: float = 1.0
+    seed: int = 0
+    device: str = "auto"  # auto | cpu | cuda
+    loader_workers: int = 0
+    bf16: bool = True  # autocast on CUDA only; CPU trains in fp32
+
+    def __post_init__(self) -> None:
+        s = "models.training"
+        number(s, "epochs", self.epochs, 1, 10_000, integer=True)
+        number(s, "batch_size", self.batch_size, 1, 65_536, integer=True)
+        number(s, "learning_rate", self.learning_rate, 0.0, 10.0, open_lo=True)
+        number(s, "weight_decay", self.weight_decay, 0.0, 10.0)
+        number(s, "patience", self.patience, 1, 10_000, integer=True)
+        number(s, "validation_fraction", self.validation_fraction, 0.0, 0.9)
+        number(s, "max_train_samples", self.max_train_samples, 0, 10**9, integer=True)
+        number(s, "grad_clip", self.grad_clip, 0.0, 1e6)
+        number(s, "seed", self.seed, 0, 2**31 - 1, integer=True)
+        number(s, "loader_workers", self.loader_workers, 0, 64, integer=True)
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ConfigError("device must be auto, cpu or cuda", section=s, key="device", value=self.device)
+
+
+def training_fields(config: Any) -> TrainingConfig:
+    """The TrainingConfig part of a model config that inherits from it."""
+    names = {f for f in TrainingConfig.__dataclass_fields__}
+    return TrainingConfig(**{k: v for k, v in asdict(config).items() if k in names})
+
+
+@dataclass
+class FitResult:
+    state_dict: dict[str, torch.Tensor]
+    history: list[dict[str, float]] = field(default_factory=list)
+    best_epoch: int = 0
+    best_val_loss: float | None = None
+    stopped_early: bool = False
+    seconds: float = 0.0
+    train_samples_per_s: float = 0.0
+    device: str = "cpu"
+    samples: int = 0
+    validation_samples: int = 0
+
+    def report(self) -> dict[str, Any]:
+        return {"epochs_run": len(self.history), "best_epoch": self.best_epoch, "best_val_loss": self.best_val_loss,
+                "stopped_early": self.stopped_early, "train_seconds": round(self.seconds, 2),
+                "train_samples_per_s": round(self.train_samples_per_s, 1), "device": self.device,
+                "samples": self.samples, "validation_samples": self.validation_samples, "history": self.history}
+
+
+def pick_device(requested: str) -> torch.device:
+    if requested == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device 'cuda' requested but CUDA is not available on this worker", key="device")
+    if requested == "cuda" or (requested == "auto" and torch.cuda.is_available()):
+        return torch.device("cuda")
+    return torch.device("cpu")
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def validation_split(groups: np.ndarray, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices (train, validation), holding out whole groups (logs) so validation never shares a
+    log with training. With a single group there is nothing to hold out: validation is empty."""
+    uniq = np.unique(groups)
+    n_val = int(math.floor(len(uniq) * fraction)) if fraction > 0 else 0
+    if len(uniq) > 1 and fraction > 0:
+        n_val = max(1, n_val)
+    n_val = min(n_val, len(uniq) - 1)
+    rng = np.random.default_rng(seed)
+    val_groups = set(rng.permutation(uniq)[:n_val].tolist()) if n_val else set()
+    is_val = np.array([g in val_groups for g in groups], dtype=bool)
+    return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
+class _EpochSampler(Sampler[int]):
+    """A seeded permutation per epoch, optionally capped to max_samples (a fresh subset every epoch)."""
+
+    def __init__(self, indices: np.ndarray, seed: int, max_samples: int) -> None:
+        self.indices, self.seed, self.max_samples, self.epoch = indices, seed, max_samples, 0
+
+    def __len__(self) -> int:
+        return min(len(self.indices), self.max_samples) if self.max_samples else len(self.indices)
+
+    def __iter__(self) -> Iterator[int]:
+        rng = np.random.default_rng([self.seed, self.epoch])
+        order = self.indices[rng.permutation(len(self.indices))][: len(self)]
+        return iter(order.tolist())
+
+
+class BatchedDataset(Dataset):
+    """A dataset whose __getitems__ builds a whole batch at once (vectorised numpy), as torch's
+    DataLoader calls it when present; __getitem__ serves single rows for completeness."""
+
+    def __len__(self) -> int:  # pragma: no cover - subclasses
+        raise NotImplementedError
+
+    def __getitems__(self, indices: list[int]) -> Batch:  # pragma: no cover - subclasses
+        raise NotImplementedError
+
+    def __getitem__(self, index: int) -> Batch:
+        return {k: v[0] for k, v in self.__getitems__([index]).items()}
+
+
+def _passthrough(batch: Batch) -> Batch:
+    return batch
+
+
+def make_loader(dataset: BatchedDataset, indices: np.ndarray, cfg: TrainingConfig, shuffle: bool,
+                epoch_sampler: _EpochSampler | None = None, pin: bool = False) -> DataLoader:
+    sampler: Sampler[int] | list[int] = epoch_sampler if shuffle and epoch_sampler else indices.tolist()
+    return DataLoader(dataset, batch_size=cfg.batch_size, sampler=sampler, collate_fn=_passthrough,
+                      num_workers=cfg.loader_workers, pin_memory=pin, drop_last=False,
+                      persistent_workers=cfg.loader_workers > 0, worker_init_fn=_seed_worker)
+
+
+def _seed_worker(worker_id: int) -> None:
+    seed = torch.initial_seed() % 2**32
+    np.random.seed(seed)
+    random.seed(seed)
+
+
+def to_device(batch: Mapping[str, torch.Tensor], device: torch.device, channels_last: bool = False) -> Batch:
+    out = {}
+    for k, v in batch.items():
+        v = v.to(device, non_blocking=True)
+        if channels_last and v.dim() == 4:
+            v = v.contiguous(memory_format=torch.channels_last)
+        out[k] = v
+    return out
+
+
+def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn: LossFn, cfg: TrainingConfig,
+        progress: Progress | None = None, channels_last: bool = False,
+        initial_state: dict[str, torch.Tensor] | None = None) -> FitResult:
+    """Train `module` on `dataset` (rows grouped by log in `groups`) and return the best weights."""
+    seed_everything(cfg.seed)
+    device = pick_device(cfg.device)
+    if initial_state is not None:
+        module.load_state_dict(initial_state)
+    module.to(device)
+    if channels_last:
+        module.to(memory_format=torch.channels_last)
+    train_idx, val_idx = validation_split(groups, cfg.validation_fraction, cfg.seed)
+    if len(train_idx) == 0:
+        raise ConfigError("no training samples", samples=len(groups))
+    sampler = _EpochSampler(train_idx, cfg.seed, cfg.max_train_samples)
+    train_loader = make_loader(dataset, train_idx, cfg, True, sampler, pin=device.type == "cuda")
+    val_loader = make_loader(dataset, val_idx, cfg, False, pin=device.type == "cuda") if len(val_idx) else None
+    steps_per_epoch = max(1, math.ceil(len(sampler) / cfg.batch_size))
+    opt = torch.optim.AdamW(module.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.learning_rate, total_steps=cfg.epochs * steps_per_epoch,
+                                                pct_start=0.15)
+    autocast = device.type == "cuda" and cfg.bf16
+    result = FitResult(state_dict={}, device=device.type, samples=len(train_idx), validation_samples=len(val_idx))
+    best = math.inf
+    stale = 0
+    trained = 0
+    t_start = time.perf_counter()
+    for epoch in range(cfg.epochs):
+        sampler.epoch = epoch
+        module.train()
+        total, count = 0.0, 0
+        for step, batch in enumerate(train_loader):
+            batch = to_device(batch, device, channels_last)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
+                loss, n = loss_fn(module, batch)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip > 0:
+                nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip)
+            opt.step()
+            sched.step()
+            total += float(loss.detach()) * n
+            count += n
+            trained += n
+            if progress is not None:
+                done = (epoch + (step + 1) / steps_per_epoch) / cfg.epochs
+                progress(done, {"epoch": epoch + 1, "step": step + 1, "steps_per_epoch": steps_per_epoch,
+                                "train_loss": round(total / max(count, 1), 5)})
+        train_loss = total / max(count, 1)
+        val_loss = evaluate_loss(module, val_loader, loss_fn, device, autocast, channels_last) if val_loader else None
+        record = {"epoch": epoch + 1, "train_loss": round(train_loss, 6),
+                  "val_loss": None if val_loss is None else round(val_loss, 6),
+                  "lr": round(sched.get_last_lr()[0], 8)}
+        result.history.append(record)
+        if progress is not None:
+            progress((epoch + 1) / cfg.epochs, {"epoch": epoch + 1, "train_loss": record["train_loss"],
+                                                "val_loss": record["val_loss"]})
+        score = val_loss if val_loss is not None else train_loss
+        if not math.isfinite(score):
+            raise ConfigError("training diverged (loss is not finite); lower learning_rate", epoch=epoch + 1)
+        if score < best - 1e-9:
+            best, stale = score, 0
+            result.best_epoch = epoch + 1
+            result.best_val_loss = val_loss
+            result.state_dict = {k: v.detach().to("cpu").clone() for k, v in module.state_dict().items()}
+        else:
+            stale += 1
+            if stale >= cfg.patience:
+                result.stopped_early = True
+                break
+    result.seconds = time.perf_counter() - t_start
+    result.train_samples_per_s = trained / result.seconds if result.seconds > 0 else 0.0
+    module.load_state_dict(result.state_dict)
+    module.to("cpu")
+    module.to(memory_format=torch.contiguous_format)
+    return result
+
+
+@torch.no_grad()
+def evaluate_loss(module: nn.Module, loader: DataLoader, loss_fn: LossFn, device: torch.device, autocast: bool,
+                  channels_last: bool = False) -> float:
+    module.eval()
+    total, count = 0.0, 0
+    for batch in loader:
+        batch = to_device(batch, device, channels_last)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
+            loss, n = loss_fn(module, batch)
+        total += float(loss) * n
+        count += n
+    return total / max(count, 1)
+
+
+def clone_module(module: nn.Module) -> nn.Module:
+    return copy.deepcopy(module)

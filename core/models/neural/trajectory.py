@@ -1,0 +1,229 @@
+"""LSTM, semantic map + LSTM, and semantic map + LSTM + uncertainty behind the PredictionModel interface:
+fit through the one training loop, predict in the map frame, export state dict + ONNX + signature."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from core.errors import ConfigError
+from core.models.base import OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
+from core.models.inputs import (
+    current_pose,
+    gaussian_covariances,
+    history_inputs,
+    raster_inputs,
+    to_map_covariances,
+    to_map_points,
+    to_obstacle_points,
+)
+from core.models.neural import onnx_export
+from core.models.neural.training import BatchedDataset, Progress, TrainingConfig, fit, training_fields
+from core.models.neural.trajectory_net import TrajectoryNet, gaussian_nll, masked_mse
+from core.pipeline.checks import number
+from core.raster.source import SceneRasterSource, with_output_px
+
+PREDICT_BATCH = 256
+
+
+@dataclass(frozen=True)
+class LSTMConfig(TrainingConfig):
+    steps: int = 30  # 3 s at step_s
+    step_s: float = 0.1
+    hidden: int = 128
+    embed: int = 64
+
+    def __post_init__(self) -> None:
+        TrainingConfig.__post_init__(self)
+        number("models.lstm", "steps", self.steps, 1, 200, integer=True)
+        number("models.lstm", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
+        number("models.lstm", "hidden", self.hidden, 4, 4096, integer=True)
+        number("models.lstm", "embed", self.embed, 4, 4096, integer=True)
+
+
+@dataclass(frozen=True)
+class SemanticLSTMConfig(LSTMConfig):
+    batch_size: int = 32
+    map_dim: int = 128  # CNN feature concatenated with the decoder's hidden state
+    width_mult: float = 1.0  # MobileNetV2 width multiplier
+    raster_px: int = 224  # 224 by default; 400 is the paper's un-resized raster
+    init_weights: str | None = None  # optional local torchvision mobilenet_v2 state-dict file
+
+    def __post_init__(self) -> None:
+        LSTMConfig.__post_init__(self)
+        number("models.semantic_lstm", "map_dim", self.map_dim, 1, 4096, integer=True)
+        number("models.semantic_lstm", "width_mult", self.width_mult, 0.1, 4.0)
+        number("models.semantic_lstm", "raster_px", self.raster_px, 32, 1024, integer=True)
+
+
+class TrajectoryDataset(BatchedDataset):
+    def __init__(self, data: TrainingData, steps: int, rasters: SceneRasterSource | None) -> None:
+        hist = data.features["history"]
+        self.history = history_inputs(hist)
+        origin, heading = current_pose(hist)
+        t = min(steps, data.future_xy.shape[1])
+        self.target = to_obstacle_points(data.future_xy[:, :t], origin, heading).astype(np.float32)
+        self.valid = data.future_valid[:, :t].copy()
+        self.rasters = rasters
+        if rasters is not None:
+            if data.keys is None or data.log_index is None:
+                raise ConfigError("a semantic-map model needs row keys and log indices to render rasters")
+            self.log_index, self.obstacle_id = data.log_index, data.keys["obstacle_id"]
+            self.timestamp_ns = data.keys["timestamp_ns"]
+
+    def __len__(self) -> int:
+        return len(self.history)
+
+    def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
+        idx = np.asarray(indices)
+        batch = {"history": torch.from_numpy(self.history[idx]), "target": torch.from_numpy(self.target[idx]),
+                 "valid": torch.from_numpy(self.valid[idx])}
+        if self.rasters is not None:
+            images = self.rasters.render_many(self.log_index[idx], self.obstacle_id[idx], self.timestamp_ns[idx])
+            batch["raster"] = torch.from_numpy(raster_inputs(images))
+        return batch
+
+
+class NeuralTrajectoryModel(PredictionModel):
+    """Shared by the three trajectory networks; subclasses fix the map encoder and the output head."""
+
+    output = OutputKind.TRAJECTORY
+    uses_map: ClassVar[bool] = False
+    uncertainty: ClassVar[bool] = False
+
+    def __init__(self, config: Any = None, params: dict[str, Any] | None = None) -> None:
+        super().__init__(config, params)
+        self.net = self.build_net()
+        self.progress: Progress | None = None
+
+    def build_net(self) -> TrajectoryNet:
+        c = self.config
+        return TrajectoryNet(steps=c.steps, hidden=c.hidden, embed=c.embed,
+                             map_dim=getattr(c, "map_dim", 0) if self.uses_map else 0,
+                             uncertainty=self.uncertainty, width_mult=getattr(c, "width_mult", 1.0),
+                             init_weights=getattr(c, "init_weights", None))
+
+    def _rasters(self, data: TrainingData) -> SceneRasterSource | None:
+        if not self.uses_map:
+            return None
+        if data.rasters is None:
+            raise ConfigError(f"model {self.name} needs the area's map (semantic_map rasters); the job has none",
+                              model=self.name)
+        return with_output_px(data.rasters, self.config.raster_px)
+
+    def loss(self, net: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, int]:
+        pred = net(batch["history"], batch.get("raster"))
+        fn = gaussian_nll if self.uncertainty else masked_mse
+        return fn(pred, batch["target"], batch["valid"]), int(batch["history"].shape[0])
+
+    def fit(self, data: TrainingData) -> dict[str, Any]:
+        usable = data.future_valid[:, 0] & data.features["history"]["history_valid"][:, -1]
+        if not usable.any():
+            raise ConfigError("no training sample has a current position and a future", model=self.name)
+        sub = _take(data, np.flatnonzero(usable))
+        ds = TrajectoryDataset(sub, self.config.steps, self._rasters(sub))
+        initial = self.params.pop("_warm_state", None)
+        result = fit(self.net, ds, sub.groups(), self.loss, training_fields(self.config), self.progress,
+                     channels_last=self.uses_map, initial_state=initial)
+        self.params["fit"] = result.report()
+        self.params["warm_started"] = initial is not None
+        self.params["signature"] = onnx_export.trajectory_signature(self)
+        return self.params["fit"]
+
+    @torch.no_grad()
+    def predict_obstacle_frame(self, history: np.ndarray, raster: np.ndarray | None) -> np.ndarray:
+        self.net.eval()
+        r = None if raster is None else torch.from_numpy(raster)
+        return self.net(torch.from_numpy(history), r).numpy().astype(np.float64)
+
+    def predict_data(self, data: TrainingData, steps: int) -> TrajectoryPrediction:
+        rasters = self._rasters(data)
+        hist = data.features["history"]
+        inputs = history_inputs(hist)
+        origin, heading = current_pose(hist)
+        out = np.zeros((len(inputs), self.config.steps, 5 if self.uncertainty else 2))
+        for a in range(0, len(inputs), PREDICT_BATCH):
+            b = min(a + PREDICT_BATCH, len(inputs))
+            image = None
+            if rasters is not None:
+                image = raster_inputs(rasters.render_many(data.log_index[a:b], data.keys["obstacle_id"][a:b],
+                                                          data.keys["timestamp_ns"][a:b]))
+            out[a:b] = self.predict_obstacle_frame(inputs[a:b], image)
+        return self._to_prediction(out, origin, heading, steps)
+
+    def predict(self, features: dict[str, dict[str, np.ndarray]], steps: int) -> TrajectoryPrediction:
+        if self.uses_map:
+            raise ConfigError(f"model {self.name} predicts from rasters: use predict_data", model=self.name)
+        return self.predict_data(TrainingData(features, np.zeros((0, 0, 2)), np.zeros((0, 0), bool), 0.1), steps)
+
+    def _to_prediction(self, out: np.ndarray, origin: np.ndarray, heading: np.ndarray,
+                       steps: int) -> TrajectoryPrediction:
+        if steps > self.config.steps:
+            # The network predicts its fixed horizon; beyond it the onboard KF extension takes over.
+            pad = np.repeat(out[:, -1:], steps - self.config.steps, axis=1)
+            out = np.concatenate([out, pad], axis=1)
+        out = out[:, :steps]
+        points = to_map_points(out[..., :2], origin, heading)
+        cov = None
+        if self.uncertainty:
+            cov = to_map_covariances(gaussian_covariances(out[..., 2:4], out[..., 4]), heading)
+        return TrajectoryPrediction(points, self.config.step_s, cov)
+
+    @property
+    def horizon_steps(self) -> int:
+        return self.config.steps
+
+    def artifacts(self) -> dict[str, bytes]:
+        buf = io.BytesIO()
+        torch.save(self.net.state_dict(), buf)
+        return {"state_dict.pt": buf.getvalue(), "model.onnx": onnx_export.export_trajectory(self)}
+
+    def load_artifacts(self, files: dict[str, bytes]) -> None:
+        state = torch.load(io.BytesIO(files["state_dict.pt"]), map_location="cpu", weights_only=True)
+        self.net.load_state_dict(state)
+
+    def warm_start_from(self, other: PredictionModel) -> bool:
+        if type(other) is not type(self) or _arch(other.config) != _arch(self.config):
+            return False
+        self.params["_warm_state"] = {k: v.clone() for k, v in other.net.state_dict().items()}
+        return True
+
+
+def _arch(config: Any) -> dict[str, Any]:
+    names = {f.name for f in dataclasses.fields(TrainingConfig)}
+    return {k: v for k, v in dataclasses.asdict(config).items() if k not in names and k != "init_weights"}
+
+
+def _take(data: TrainingData, rows: np.ndarray) -> TrainingData:
+    return TrainingData(
+        {sub: {k: v[rows] for k, v in cols.items()} for sub, cols in data.features.items()},
+        data.future_xy[rows], data.future_valid[rows], data.step_s,
+        None if data.keys is None else {k: v[rows] for k, v in data.keys.items()},
+        None if data.log_index is None else data.log_index[rows], data.rasters,
+        None if data.labels is None else {k: v[rows] for k, v in data.labels.items()})
+
+
+class LSTMModel(NeuralTrajectoryModel):
+    name = "lstm"
+    consumes = ("history",)
+    Config = LSTMConfig
+
+
+class SemanticLSTMModel(NeuralTrajectoryModel):
+    name = "semantic_lstm"
+    consumes = ("history", "semantic_map")
+    Config = SemanticLSTMConfig
+    uses_map = True
+
+
+class SemanticLSTMUncertaintyModel(NeuralTrajectoryModel):
+    name = "semantic_lstm_uncertainty"
+    consumes = ("history", "semantic_map")
+    Config = SemanticLSTMConfig
+    uses_map = True
+    uncertainty = True
