@@ -165,3 +165,60 @@ def test_usable_rows_drop_special_labels_and_labels_on_masked_slots():
     mask = np.array([[True, False, True], [True, True, False], [False, False, False], [True, False, False]])
     label = np.array([2, 2, 0, -3])
     np.testing.assert_array_equal(usable_rows(label, mask), [True, False, False, False])
+
+
+# Five NGSIM Lankershim scenarios sharing no vehicle (as tests/core/labels); the last is held out.
+LANKERSHIM = ["USA_Lanker-2_10_T-1", "USA_Lanker-2_16_T-1", "USA_Lanker-2_20_T-1", "USA_Lanker-2_25_T-1",
+              "USA_Lanker-2_6_T-1"]
+NGSIM_FIT = {"epochs": 10, "batch_size": 128, "max_train_samples": 20_000, "device": "cpu", "seed": 0}
+
+
+def ngsim_split(ngsim_dir, workdir) -> tuple[TrainingData, TrainingData]:
+    """(train, test) from the product's own path: import → annotate_with_features + extract_history,
+    whose rows align (both per_track_table); the test split is the held-out last log."""
+    from core.features.history import extract_history
+    from core.importers.commonroad_scenarios import import_commonroad
+    from core.labels import annotate_with_features
+    from core.logs.reader import read_log
+    from core.logs.tracks import tracks_from_log
+    from core.maps.index import MapIndex
+    from core.maps.json_format import parse_lane_graph_json
+
+    (area,) = import_commonroad([ngsim_dir / f"{n}.xml.gz" for n in LANKERSHIM], workdir)
+    graph = parse_lane_graph_json(area.map_path.read_bytes())
+    index = MapIndex(graph)
+    logs = []
+    for path in area.log_paths:
+        log = read_log(path)
+        ann = annotate_with_features(path.stem, log, graph, index)
+        hist = extract_history(path.stem, tracks_from_log(log))
+        assert np.array_equal(hist.timestamps_ns, ann.labels.timestamps_ns)
+        assert np.array_equal(hist.obstacle_ids, ann.labels.obstacle_ids)
+        logs.append({"history": hist.columns, "junction": ann.exit_features.columns,
+                     "lane_sequence": ann.lane_features.columns, "scene": ann.labels.columns})
+
+    def join(parts: list[tuple[int, dict]]) -> TrainingData:
+        cat = {sub: {k: np.concatenate([p[sub][k] for _, p in parts]) for k in parts[0][1][sub]}
+               for sub in parts[0][1]}
+        n = len(cat["scene"]["exit_label"])
+        log_index = np.concatenate([np.full(len(p["scene"]["exit_label"]), i) for i, p in parts])
+        scene = cat.pop("scene")
+        return TrainingData(cat, np.zeros((n, 1, 2)), np.ones((n, 1), bool), 0.1, log_index=log_index, labels=scene)
+
+    indexed = list(enumerate(logs))
+    return join(indexed[:-1]), join(indexed[-1:])
+
+
+@pytest.mark.slow
+def test_on_ngsim_lankershim_the_exit_model_beats_the_heading_rule(ngsim_dir, tmp_path):
+    train, test = ngsim_split(ngsim_dir, tmp_path)
+    model = JunctionExitModel.from_overrides(NGSIM_FIT)
+    model.fit(train)
+    labels = test.labels["exit_label"]
+    learned = class_metrics(model.predict_classes(test), labels)
+    rule = class_metrics(nearest_exit_by_heading(test.features["junction"]), labels)
+    assert learned["count"] == rule["count"] > 200
+    # Measured: learned top-1 1.000, NLL 0.002; the rule 0.976, NLL 0.133 (eps 0.05); chance 0.83 (most
+    # rows have one exit). Seeded on CPU, so the comparison is exact, not a flaky race.
+    assert learned["top1_accuracy"] >= rule["top1_accuracy"]
+    assert learned["nll"] < rule["nll"]

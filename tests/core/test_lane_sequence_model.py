@@ -143,3 +143,22 @@ def test_predict_is_refused_and_lane_points_are_validated():
     with pytest.raises(ConfigError, match="lane_points"):
         LaneSequenceModel.from_overrides({"lane_points": 0})
     assert not LaneSequenceModel.from_overrides({"lane_points": 5}).warm_start_from(LaneSequenceModel())
+
+
+@pytest.mark.slow
+def test_on_ngsim_lankershim_the_model_matches_the_offset_rule(ngsim_dir, tmp_path):
+    from tests.core.test_junction_exit_model import NGSIM_FIT, ngsim_split
+
+    train, test = ngsim_split(ngsim_dir, tmp_path)
+    model = LaneSequenceModel.from_overrides(NGSIM_FIT)
+    model.fit(train)
+    labels = test.labels["lane_sequence_label"]
+    learned = class_metrics(model.predict_classes(test), labels)
+    rule = class_metrics(smallest_offset_sequence(test.features["lane_sequence"]), labels)
+    assert learned["count"] == rule["count"] > 2000
+    # Measured: learned top-1 0.978, NLL 0.075; the rule 0.979, NLL 0.127 (eps 0.05); chance 0.36. On
+    # NGSIM nearly every labelled sample keeps its lane, which the offset rule already gets right, so the
+    # model is held to the rule's accuracy (within a point) and a better-calibrated NLL.
+    assert learned["top1_accuracy"] > rule["top1_accuracy"] - 0.01
+    assert learned["top1_accuracy"] > learned["chance_top1_accuracy"] + 0.5
+    assert learned["nll"] < rule["nll"]
