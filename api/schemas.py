@@ -77,7 +77,11 @@ class JobCreate(BaseModel):
     eval_fraction: float = Field(0.25, gt=0, lt=1)
     stages: list[str] | None = Field(
         None, description="A prefix of validate, annotate, extract, train, tune, evaluate, package; default all")
-    models: list[str] | None = Field(None, description="Model names; default constant_velocity and kalman")
+    models: list[str] | None = Field(
+        None, description="Model names; default every model (those that cannot apply to the area are skipped)")
+    warm_start_bundle_id: str | None = Field(
+        None, description="A bundle of another area: its learned models seed training here, and the report "
+                          "evaluates it zero-shot on this area's held-out logs")
     config: dict[str, Any] = Field(default_factory=dict, description="Overrides by section (see docs/api.md)")
 
 

@@ -24,6 +24,7 @@ from machine import describe
 
 from api.cli.client import FleetcastClient
 from api.cli.demo import free_port, wait_ready
+from core.models.registry import BASELINES
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "api.cli.main"]
@@ -87,7 +88,7 @@ def run_once(workers: int, backend: str, logs: list[Path], map_path: Path, tmp: 
         c.wait_logs("bench", ids)
         time.sleep(1.0)  # let every worker finish starting before the clock runs
         t0 = time.perf_counter()
-        job = c.follow_job(c.start_job("bench", eval_log_ids=ids[-2:])["id"], poll_s=0.2)
+        job = c.follow_job(c.start_job("bench", eval_log_ids=ids[-2:], models=list(BASELINES))["id"], poll_s=0.2)
         total = time.perf_counter() - t0
         assert job["state"] == "succeeded", job
         out = {st["name"]: st["duration_s"] for st in job["stages"]}

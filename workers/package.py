@@ -17,13 +17,15 @@ from core.labels import label_statistics
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle
+from workers.model_stages import eval_key, models_key
+from workers.model_store import load_models
 from workers.progress import JobCancelled
-from workers.stages import StageContext, _eval_key, _models_key, load_models, scene_tables
+from workers.stages import StageContext, scene_tables
 
 
 def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
-    _, tuned = load_models(ctx.blobs, _models_key(ctx, "tune"))
-    evaluation = json.loads(ctx.blobs.get_bytes(_eval_key(ctx)))
+    _, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
+    evaluation = json.loads(ctx.blobs.get_bytes(eval_key(ctx)))
     with session_scope() as s:
         stages = {st.name: dict(st.counters or {}) for st in repo.job_by_id(s, ctx.job_id).stages}
 
@@ -43,7 +45,10 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "evaluation": {"windows": evaluation["windows"], "stride_steps": ctx.cfg.evaluation.stride_steps,
                        "horizons_s": list(ctx.cfg.evaluation.horizons_s)},
         "metrics": evaluation["metrics"],
-        "training": {"samples": tuned.get("samples"), "fit": tuned.get("fit", {})},
+        "zero_shot": evaluation.get("zero_shot"),
+        "training": {"samples": tuned.get("samples"), "fit": tuned.get("fit", {}),
+                     "windows": {"stride_steps": ctx.cfg.training.stride_steps,
+                                 "min_history_points": ctx.cfg.training.min_history_points}},
         "tuning": tuned.get("tuning", {}),
         "config": ctx.cfg.as_dict(),
     }
@@ -59,8 +64,11 @@ def _label_report(ctx: StageContext) -> dict[str, Any]:
 def _metrics_summary(report: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for model, res in report["metrics"].items():
-        out[model] = {f"{m['horizon_s']:g}s": {"ade_m": m["ade_m"], "fde_m": m["fde_m"], "count": m["count"]}
-                      for m in res["overall"]}
+        if "overall" in res:
+            out[model] = {f"{m['horizon_s']:g}s": {"ade_m": m["ade_m"], "fde_m": m["fde_m"], "count": m["count"]}
+                          for m in res["overall"]}
+        elif "model" in res:
+            out[model] = {k: res["model"].get(k) for k in ("top1_accuracy", "nll", "count")}
     return out
 
 
@@ -75,7 +83,7 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         existing = repo.bundle_for_job(s, ctx.job_id)
         if existing is not None:
             return existing.archive_key, {"bundle_id": existing.id, "version": existing.version, "reused": True}
-    models, _ = load_models(ctx.blobs, _models_key(ctx, "tune"))
+    models, _ = load_models(ctx.blobs, models_key(ctx, "tune"))
     for _attempt in range(5):
         with session_scope() as s:
             version = repo.next_bundle_version(s, ctx.area_id)
@@ -87,8 +95,13 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
             for name, model in models.items():
                 path = model.export(Path(tmp) / f"{name}.json")
                 files[f"models/{name}.json"] = path.read_bytes()
-                entries[name] = {"path": f"models/{name}.json", "backend": "numpy", "output": str(model.output),
-                                 "consumes": list(model.consumes)}
+                artifacts = {fn: f"models/{name}/{fn}" for fn in model.artifacts()}
+                for fn, data in model.artifacts().items():
+                    files[artifacts[fn]] = data
+                entries[name] = {"path": f"models/{name}.json", "output": str(model.output),
+                                 "backend": "onnx" if "model.onnx" in artifacts else "numpy",
+                                 "consumes": list(model.consumes), "artifacts": artifacts,
+                                 "signature": model.params.get("signature")}
             manifest = {
                 "area": ctx.area_name, "version": version, "created": created, "code_version": code_version,
                 "job_id": ctx.job_id,

@@ -3,7 +3,6 @@ its finished output (same inputs + config hash) so a redelivered or retried task
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -22,9 +21,6 @@ from core.logs.tracks import tracks_from_log
 from core.maps.index import MapIndex
 from core.maps.json_format import parse_lane_graph_json
 from core.maps.model import LaneGraph
-from core.models.base import PredictionModel
-from core.models.registry import model_class
-from core.pipeline import steps
 from core.pipeline.config import JobConfig, config_from_dict, config_hash
 from storage import repositories as repo
 from storage.blobs import BlobStore
@@ -217,77 +213,6 @@ def scene_tables(ctx: StageContext) -> list[FeatureTable] | None:
     return [ctx.features.get("scene", log.sha256, _hash_scene(ctx, log, amap)) for log in ctx.all_logs]
 
 
-def _windows(ctx: StageContext, logs: list[LogRef]):  # noqa: ANN202
-    hist = [ctx.features.get("history", log.sha256, _hash_history(ctx, log)) for log in logs]
-    labels = [ctx.features.get("labels", log.sha256, _hash_annotate(ctx, log)) for log in logs]
-    return steps.windows_for(hist, labels, ctx.cfg)[0]
-
-
-def _models_key(ctx: StageContext, stage: str) -> str:
-    h = config_hash(stage, code_version, ctx.cfg.as_dict(), sorted(log.sha256 for log in ctx.train_logs),
-                    [log.topics for log in ctx.train_logs])
-    return f"models/{stage}/{h}"
-
-
-def _save_models(ctx: StageContext, prefix: str, models: dict[str, PredictionModel], extra: dict[str, Any]) -> None:
-    import tempfile
-    from pathlib import Path
-
-    docs = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for name, model in models.items():
-            docs[name] = json.loads(model.export(Path(tmp) / f"{name}.json").read_text())
-    # One document holds every model so the stage's output appears atomically, all or nothing.
-    ctx.blobs.put_bytes(f"{prefix}/models.json", json.dumps({"models": docs, **extra}, sort_keys=True).encode())
-
-
-def load_models(blobs: BlobStore, prefix: str) -> tuple[dict[str, PredictionModel], dict[str, Any]]:
-    doc = json.loads(blobs.get_bytes(f"{prefix}/models.json"))
-    models = {name: model_class(name).load_document(d) for name, d in doc.pop("models").items()}
-    return models, doc
-
-
-def stage_train(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    prefix = _models_key(ctx, "train")
-    if ctx.blobs.exists(f"{prefix}/models.json"):
-        _, extra = load_models(ctx.blobs, prefix)
-        return prefix, {"reused": True, "samples": extra.get("samples")}
-    data = _windows(ctx, ctx.train_logs)
-    models, fit_stats = steps.fit_models(ctx.cfg, data, ctx.progress)
-    _save_models(ctx, prefix, models, {"fit": fit_stats, "samples": int(len(data.future_xy))})
-    return prefix, {"samples": int(len(data.future_xy)), "models_trained": len(models)}
-
-
-def stage_tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    prefix = _models_key(ctx, "tune")
-    if ctx.blobs.exists(f"{prefix}/models.json"):
-        return prefix, {"reused": True}
-    models, extra = load_models(ctx.blobs, _models_key(ctx, "train"))
-    data = _windows(ctx, ctx.train_logs)
-    tuning = steps.tune_models(ctx.cfg, models, data, ctx.progress)
-    _save_models(ctx, prefix, models, {**extra, "tuning": tuning})
-    return prefix, {"windows": int(len(data.future_xy)), "models_tuned": len(tuning)}
-
-
-def _eval_key(ctx: StageContext) -> str:
-    h = config_hash("evaluate", _models_key(ctx, "tune"), sorted(log.sha256 for log in ctx.eval_logs))
-    return f"reports/evaluate/{h}.json"
-
-
-def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    key = _eval_key(ctx)
-    if ctx.blobs.exists(key):
-        return key, {"reused": True}
-    models, _ = load_models(ctx.blobs, _models_key(ctx, "tune"))
-    data = _windows(ctx, ctx.eval_logs)
-    metrics = steps.evaluate_models(ctx.cfg, models, data, ctx.progress)
-    ctx.blobs.put_bytes(key, json.dumps({"metrics": metrics, "windows": int(len(data.future_xy))}).encode())
-    return key, {"windows": int(len(data.future_xy)), "models_evaluated": len(models)}
-
-
 STAGE_FUNCTIONS: dict[str, Callable[[StageContext], tuple[str | None, dict[str, Any]]]] = {
     "validate": stage_validate,
-    "train": stage_train,
-    "tune": stage_tune,
-    "evaluate": stage_evaluate,
 }

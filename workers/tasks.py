@@ -16,13 +16,14 @@ from storage.blobs import StorageError, get_blob_store
 from storage.db import session_scope
 from storage.settings import get_settings
 from workers.celery_app import celery_app
+from workers.model_stages import STAGE_FUNCTIONS as MODEL_STAGE_FUNCTIONS
 from workers.package import stage_package
 from workers.progress import JobCancelled
 from workers.stages import PER_LOG_STAGES, STAGE_FUNCTIONS, load_context, run_log_part
 
 log = logging.getLogger("fleetcast.workers")
 
-ALL_STAGE_FUNCTIONS = {**STAGE_FUNCTIONS, "package": stage_package}
+ALL_STAGE_FUNCTIONS = {**STAGE_FUNCTIONS, **MODEL_STAGE_FUNCTIONS, "package": stage_package}
 
 
 @celery_app.task(name="fleetcast.validate_log", bind=True, acks_late=True, reject_on_worker_lost=True,

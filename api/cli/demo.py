@@ -24,6 +24,16 @@ from storage.settings import get_settings
 DEMO_AREA = "demo"
 # The demo map frame is anchored here; the geofence is a ~1 km box around it.
 DEMO_ORIGIN = (37.3861, -122.0839)
+# Every model trains in the demo, on a short CPU schedule so that it finishes in a few minutes on a
+# laptop: fewer epochs, a capped sample count and a smaller raster than the production defaults (224 px).
+DEMO_MODEL_CONFIG = {
+    "lstm": {"epochs": 4, "max_train_samples": 4000},
+    "semantic_lstm": {"epochs": 2, "max_train_samples": 1200, "raster_px": 96, "width_mult": 0.5},
+    "semantic_lstm_uncertainty": {"epochs": 2, "max_train_samples": 1200, "raster_px": 96, "width_mult": 0.5},
+    "junction_exit": {"epochs": 6},
+    "lane_sequence": {"epochs": 4, "max_train_samples": 4000},
+    "pedestrian": {"epochs": 4, "max_train_samples": 3000},
+}
 DEMO_GEOFENCE = [[-122.0899, 37.3816], [-122.0779, 37.3816], [-122.0779, 37.3906], [-122.0899, 37.3906]]
 
 
@@ -84,7 +94,9 @@ def demo(
                 f"{n} {t}" for t, n in st["obstacles_by_type"].items() if n)) if st else row["reason"]
             console.print(f"  {row['filename']}: {row['status']} ({detail})")
         console.rule("[bold]4. Running a full job")
-        job = c.start_job(DEMO_AREA)
+        console.print("Every model, on a short CPU schedule (api/cli/demo.py DEMO_MODEL_CONFIG); production "
+                      "defaults train longer at 224 px")
+        job = c.start_job(DEMO_AREA, config={"models": DEMO_MODEL_CONFIG})
         job = follow(c, job["id"])
         if job["state"] != "succeeded":
             raise typer.Exit(1)

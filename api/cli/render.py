@@ -8,6 +8,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
 from rich.table import Column, Table
 
+from api.cli.report_tables import report_tables
+
 console = Console()
 
 
@@ -54,13 +56,12 @@ def print_report(report: dict) -> None:
                   + ", ".join(r["road_test_id"] for r in split["eval_logs"]))
     console.print(f"Evaluation windows: {report['evaluation']['windows']} "
                   f"(one per obstacle every {report['evaluation']['stride_steps'] / 10:g} s)")
-    for subset, label in (("overall", "all obstacles"), ("moving", "obstacles moving > 1 m in 3 s")):
-        table = Table(title=f"ADE / FDE in metres on held-out logs — {label}")
-        for name in ("model", "horizon", "ADE", "FDE", "windows"):
-            table.add_column(name, justify="left" if name == "model" else "right", no_wrap=True)
-        for model, res in report["metrics"].items():
-            for m in res[subset]:
-                table.add_row(model, f"{m['horizon_s']:g} s", _fmt(m["ade_m"]), _fmt(m["fde_m"]), str(m["count"]))
+    for title, header, rows in report_tables(report):
+        table = Table(title=title)
+        for k, name in enumerate(header):
+            table.add_column(name, justify="left" if k == 0 else "right", no_wrap=k == 0)
+        for row in rows:
+            table.add_row(*row)
         console.print(table)
     labels = report.get("labels", {})
     if "behaviour" in labels:

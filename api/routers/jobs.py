@@ -20,7 +20,7 @@ def start_job(area: str, body: JobCreate, session: SessionDep, principal: Princi
               settings: SettingsDep) -> JobPublic:
     principal.require("admin", "uploader")
     row_area = visible_area(session, principal, area)
-    job = service.create_job(session, settings, row_area, body)
+    job = service.create_job(session, settings, row_area, body, principal)
     return service.job_public(job, row_area.name)
 
 

@@ -7,11 +7,12 @@ import math
 
 from sqlalchemy.orm import Session
 
-from api.errors import ApiError
+from api.deps import Principal
+from api.errors import ApiError, not_found
 from api.schemas import JobCreate, JobPublic, StagePublic
 from core.pipeline.config import STAGES, job_config
 from storage import repositories as repo
-from storage.models import Area, Job, JobStage, JobStagePart
+from storage.models import Area, Bundle, Job, JobStage, JobStagePart
 from storage.settings import Settings
 from workers.pipeline import enqueue_job
 from workers.stages import PER_LOG_STAGES
@@ -50,14 +51,26 @@ def _stages(requested: list[str] | None) -> list[str]:
     return list(requested)
 
 
-def create_job(session: Session, settings: Settings, area: Area, body: JobCreate) -> Job:
+def _warm_start(session: Session, body: JobCreate, principal: Principal | None) -> str | None:
+    if body.warm_start_bundle_id is None:
+        return None
+    bundle = session.get(Bundle, body.warm_start_bundle_id)
+    source = session.get(Area, bundle.area_id) if bundle is not None else None
+    if bundle is None or source is None or (principal is not None and not principal.sees(source.name)):
+        raise not_found("bundle", body.warm_start_bundle_id)
+    return bundle.id
+
+
+def create_job(session: Session, settings: Settings, area: Area, body: JobCreate,
+               principal: Principal | None = None) -> Job:
     stages = _stages(body.stages)
+    warm = _warm_start(session, body, principal)
     cfg = job_config(body.models, body.config)
     train_ids, eval_ids = _split(session, area, body)
     latest_map = repo.latest_map(session, area.id)
     job = Job(area_id=area.id, state="queued", run=1, spec={
         "train_log_ids": train_ids, "eval_log_ids": eval_ids, "stages": stages, "config": cfg.as_dict(),
-        "map_version_id": latest_map.id if latest_map else None,
+        "map_version_id": latest_map.id if latest_map else None, "warm_start_bundle_id": warm,
     })
     job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
     session.add(job)

@@ -74,19 +74,28 @@ class ModelEvaluation:
     overall: list[HorizonMetrics] = field(default_factory=list)
     by_type: dict[str, list[HorizonMetrics]] = field(default_factory=dict)
     moving: list[HorizonMetrics] = field(default_factory=list)
+    by_behaviour: dict[str, list[HorizonMetrics]] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {
             "overall": [m.as_dict() for m in self.overall],
             "moving": [m.as_dict() for m in self.moving],
             "by_type": {k: [m.as_dict() for m in v] for k, v in self.by_type.items()},
+            "by_behaviour": {k: [m.as_dict() for m in v] for k, v in self.by_behaviour.items()},
         }
+
+
+# The paper's Table II groups: lane changes to either side are one behaviour.
+BEHAVIOUR_GROUPS = {"straight": (1,), "turn_left": (2,), "turn_right": (3,), "lane_change": (4, 5),
+                    "stationary": (6,)}
 
 
 def evaluate_predictions(
     pred: np.ndarray, truth: np.ndarray, valid: np.ndarray, types: np.ndarray, current_xy: np.ndarray,
-    cfg: EvaluationConfig,
+    cfg: EvaluationConfig, behaviour: np.ndarray | None = None,
 ) -> ModelEvaluation:
+    """Metrics overall, on moving obstacles, per type and, where scene labels exist, per behaviour
+    (core.labels.classes.Behaviour codes, grouped as BEHAVIOUR_GROUPS)."""
     def at_all(mask: np.ndarray) -> list[HorizonMetrics]:
         return [horizon_metrics(pred[mask], truth[mask], valid[mask], h, cfg.step_s) for h in cfg.horizons_s]
 
@@ -97,4 +106,7 @@ def evaluate_predictions(
     result = ModelEvaluation(overall=at_all(everything), moving=at_all(moving))
     for code in np.unique(types):
         result.by_type[TYPE_NAMES.get(int(code), "unknown")] = at_all(types == code)
+    if behaviour is not None:
+        for name, codes in BEHAVIOUR_GROUPS.items():
+            result.by_behaviour[name] = at_all(np.isin(behaviour, codes))
     return result

@@ -63,6 +63,14 @@ class TrainingData:
     def __len__(self) -> int:
         return len(self.future_xy)
 
+    def take(self, rows: np.ndarray) -> TrainingData:
+        return TrainingData(
+            {sub: {k: v[rows] for k, v in cols.items()} for sub, cols in self.features.items()},
+            self.future_xy[rows], self.future_valid[rows], self.step_s,
+            None if self.keys is None else {k: v[rows] for k, v in self.keys.items()},
+            None if self.log_index is None else self.log_index[rows], self.rasters,
+            None if self.labels is None else {k: v[rows] for k, v in self.labels.items()})
+
     def groups(self) -> np.ndarray:
         return self.log_index if self.log_index is not None else np.zeros(len(self), np.int64)
 

@@ -36,6 +36,23 @@ class TuneConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class TrainingWindowsConfig:
+    """Which rows the learned models train on: denser than evaluation windows (overlapping samples are
+    fine for training), each with enough history and at least some future; partial futures are masked."""
+
+    stride_steps: int = 2  # a sample every 0.2 s per obstacle
+    min_history_points: int = 2
+    max_samples: int = 200_000  # per job; a seeded subset beyond this bounds memory on big areas
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        number("training", "stride_steps", self.stride_steps, 1, 10_000, integer=True)
+        number("training", "min_history_points", self.min_history_points, 1, 200, integer=True)
+        number("training", "max_samples", self.max_samples, 1, 100_000_000, integer=True)
+        number("training", "seed", self.seed, 0, 2**32 - 1, integer=True)
+
+
+@dataclass(frozen=True, slots=True)
 class JobConfig:
     annotate: AnnotateConfig = field(default_factory=AnnotateConfig)
     history: HistoryConfig = field(default_factory=HistoryConfig)
@@ -43,6 +60,7 @@ class JobConfig:
     tune: TuneConfig = field(default_factory=TuneConfig)
     labels: LabelConfig = field(default_factory=LabelConfig)
     pedestrian: PedestrianNeighbourhoodConfig = field(default_factory=PedestrianNeighbourhoodConfig)
+    training: TrainingWindowsConfig = field(default_factory=TrainingWindowsConfig)
     models: tuple[str, ...] = DEFAULT_MODELS
     model_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -68,7 +86,8 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
     "models": {"kalman": {...}}}. Unknown sections or keys are errors, not silently ignored."""
     overrides = dict(overrides or {})
     sections = {"annotate": AnnotateConfig, "history": HistoryConfig, "evaluation": EvaluationConfig,
-                "tune": TuneConfig, "labels": LabelConfig, "pedestrian": PedestrianNeighbourhoodConfig}
+                "tune": TuneConfig, "labels": LabelConfig, "pedestrian": PedestrianNeighbourhoodConfig,
+                "training": TrainingWindowsConfig}
     unknown = set(overrides) - set(sections) - {"models"}
     if unknown:
         raise ConfigError(f"unknown config section(s) {sorted(unknown)}; known: {sorted([*sections, 'models'])}")
@@ -98,7 +117,8 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
 
 
 def config_from_dict(doc: dict[str, Any]) -> JobConfig:
-    sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune", "labels", "pedestrian") if k in doc}
+    sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune", "labels", "pedestrian",
+                                           "training") if k in doc}
     return job_config(list(doc["models"]), {**sections, "models": doc.get("model_overrides", {})})
 
 

@@ -5,6 +5,7 @@ import tarfile
 import pytest
 
 from core.bundles.archive import read_verified_bundle
+from core.models.registry import BASELINES
 from tests.api.conftest import auth, wait_job, wait_log
 from tests.support import straight_line_log, wait_for
 
@@ -21,7 +22,14 @@ def alpha_logs(app_client, keys, areas, tmp_path_factory):
     return ids
 
 
+# A baseline-and-LSTM job: the learned model's ONNX/weights path end to end, in seconds.
+FULL_JOB = {"models": [*BASELINES, "lstm", "semantic_lstm"],
+            "config": {"models": {"lstm": {"epochs": 2, "hidden": 16, "embed": 8}}}}
+
+
 def _start(client, key, **body):
+    # Platform behaviour is what these tests check: the analytic baselines keep them fast.
+    body.setdefault("models", list(BASELINES))
     return client.post("/v1/areas/alpha/jobs", headers=auth(key), json=body)
 
 
@@ -44,7 +52,8 @@ def test_job_config_errors_are_422_and_named(app_client, keys, alpha_logs):
 
 def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path):
     h = auth(keys["uploader"])
-    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]])
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]],
+               **FULL_JOB)
     assert r.status_code == 202, r.text
     job = wait_job(app_client, keys["uploader"], r.json()["id"])
     assert job["state"] == "succeeded", job
@@ -71,11 +80,19 @@ def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path)
     path = tmp_path / "b.tar"
     path.write_bytes(archive.content)
     manifest, files = read_verified_bundle(path)
-    assert manifest["area"] == "alpha" and set(manifest["models"]) == {"constant_velocity", "kalman"}
+    # The area has no map: the semantic-map model is reported as skipped, not trained or bundled.
+    assert manifest["area"] == "alpha" and set(manifest["models"]) == {"constant_velocity", "kalman", "lstm"}
+    lstm = manifest["models"]["lstm"]
+    assert lstm["backend"] == "onnx" and lstm["signature"]["inputs"][0]["shape"] == ["batch", 20, 6]
+    assert set(lstm["artifacts"]) == {"model.onnx", "state_dict.pt"}
+    assert all(path in files for path in lstm["artifacts"].values())
     assert [x["id"] for x in manifest["eval_logs"]] == [alpha_logs[2]]
 
     report = app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=vh).json()
     assert report == json.loads(files["report.json"])
+    assert "no map" in report["training"]["fit"]["semantic_lstm"]["skipped"]
+    assert "semantic_lstm" not in report["metrics"]
+    assert report["metrics"]["lstm"]["overall"][1]["count"] == cv_count(report)
     cv = {m["horizon_s"]: m for m in report["metrics"]["constant_velocity"]["overall"]}
     # Straight lines at constant speed: constant velocity is exact, the KF nearly so.
     assert cv[3.0]["count"] > 0 and cv[3.0]["ade_m"] < 1e-6
@@ -88,9 +105,13 @@ def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path)
     assert app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=h).status_code == 200
 
 
+def cv_count(report):
+    return report["metrics"]["constant_velocity"]["overall"][1]["count"]
+
+
 def test_versions_increase_and_stages_reuse_finished_work(app_client, keys, alpha_logs):
     before = app_client.get("/v1/areas/alpha/bundles", headers=auth(keys["uploader"])).json()
-    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]])
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]], **FULL_JOB)
     job = wait_job(app_client, keys["uploader"], r.json()["id"])
     assert job["state"] == "succeeded"
     stages = {s["name"]: s for s in job["stages"]}

@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 
 from api.cli.client import FleetcastClient
 from core.bundles.archive import read_verified_bundle
+from core.models.registry import BASELINES
 
 pytestmark = [pytest.mark.slow]
 
@@ -73,7 +74,7 @@ def test_ngsim_end_to_end(service, lanker, tmp_path):
     rows = c.wait_logs("lankershim", list(ids.values()), timeout_s=120)
     assert all(r["status"] == "valid" for r in rows), [r["reason"] for r in rows]
 
-    job = c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]])
+    job = c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]], models=list(BASELINES))
     assert sorted(job["train_log_ids"]) == sorted(ids[n] for n in TRAIN)
     job = c.follow_job(job["id"], timeout_s=600)
     assert job["state"] == "succeeded", job

@@ -6,6 +6,7 @@ import hashlib
 import pytest
 from celery.exceptions import Ignore
 
+from core.models.registry import BASELINES
 from core.pipeline.config import STAGES, job_config
 from tests.support import straight_line_log
 from workers.stages import PER_LOG_STAGES
@@ -38,7 +39,7 @@ def job_id(test_home, tmp_path):
             ids.append(row.id)
         job = Job(area_id=area.id, state="queued", run=1, spec={
             "train_log_ids": ids[:1], "eval_log_ids": ids[1:], "stages": list(STAGES),
-            "config": job_config(None, None).as_dict()})
+            "config": job_config(list(BASELINES), None).as_dict()})
         job.stages = [JobStage(name=n, position=i) for i, n in enumerate(STAGES)]
         s.add(job)
         s.flush()

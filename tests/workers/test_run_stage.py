@@ -3,6 +3,7 @@
 import pytest
 from celery.exceptions import Ignore
 
+from core.models.registry import BASELINES
 from core.pipeline.config import job_config
 
 
@@ -20,7 +21,7 @@ def job(test_home):
         s.flush()
         row = Job(area_id=area.id, state="queued", run=2, spec={
             "train_log_ids": [], "eval_log_ids": [], "stages": ["validate"],
-            "config": job_config(None, None).as_dict()})
+            "config": job_config(list(BASELINES), None).as_dict()})
         row.stages = [JobStage(name="validate", position=0)]
         s.add(row)
         s.flush()

@@ -41,6 +41,7 @@ class TrainingConfig:
     patience: int = 4  # epochs without validation improvement before stopping
     validation_fraction: float = 0.2  # of the training logs, held out for early stopping
     max_train_samples: int = 0  # 0: all; else a seeded random subset per epoch (bounds CPU time)
+    max_validation_samples: int = 2000  # a fixed seeded subset of the held-out logs; 0: all
     grad_clip: float = 1.0
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
@@ -56,6 +57,7 @@ class TrainingConfig:
         number(s, "patience", self.patience, 1, 10_000, integer=True)
         number(s, "validation_fraction", self.validation_fraction, 0.0, 0.9)
         number(s, "max_train_samples", self.max_train_samples, 0, 10**9, integer=True)
+        number(s, "max_validation_samples", self.max_validation_samples, 0, 10**9, integer=True)
         number(s, "grad_clip", self.grad_clip, 0.0, 1e6)
         number(s, "seed", self.seed, 0, 2**31 - 1, integer=True)
         number(s, "loader_workers", self.loader_workers, 0, 64, integer=True)
@@ -186,6 +188,9 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
     if channels_last:
         module.to(memory_format=torch.channels_last)
     train_idx, val_idx = validation_split(groups, cfg.validation_fraction, cfg.seed)
+    if cfg.max_validation_samples and len(val_idx) > cfg.max_validation_samples:
+        rng = np.random.default_rng(cfg.seed)
+        val_idx = np.sort(rng.choice(val_idx, cfg.max_validation_samples, replace=False))
     if len(train_idx) == 0:
         raise ConfigError("no training samples", samples=len(groups))
     sampler = _EpochSampler(train_idx, cfg.seed, cfg.max_train_samples)
@@ -200,11 +205,13 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
     best = math.inf
     stale = 0
     trained = 0
+    train_seconds = 0.0  # optimiser steps incl. loading, without validation: the throughput figure
     t_start = time.perf_counter()
     for epoch in range(cfg.epochs):
         sampler.epoch = epoch
         module.train()
         total, count = 0.0, 0
+        t_epoch = time.perf_counter()
         for step, batch in enumerate(train_loader):
             batch = to_device(batch, device, channels_last)
             with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
@@ -222,6 +229,7 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
                 done = (epoch + (step + 1) / steps_per_epoch) / cfg.epochs
                 progress(done, {"epoch": epoch + 1, "step": step + 1, "steps_per_epoch": steps_per_epoch,
                                 "train_loss": round(total / max(count, 1), 5)})
+        train_seconds += time.perf_counter() - t_epoch
         train_loss = total / max(count, 1)
         val_loss = evaluate_loss(module, val_loader, loss_fn, device, autocast, channels_last) if val_loader else None
         record = {"epoch": epoch + 1, "train_loss": round(train_loss, 6),
@@ -245,7 +253,7 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
                 result.stopped_early = True
                 break
     result.seconds = time.perf_counter() - t_start
-    result.train_samples_per_s = trained / result.seconds if result.seconds > 0 else 0.0
+    result.train_samples_per_s = trained / train_seconds if train_seconds > 0 else 0.0
     module.load_state_dict(result.state_dict)
     module.to("cpu")
     module.to(memory_format=torch.contiguous_format)

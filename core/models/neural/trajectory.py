@@ -23,7 +23,14 @@ from core.models.inputs import (
     to_obstacle_points,
 )
 from core.models.neural import onnx_export
-from core.models.neural.training import BatchedDataset, Progress, TrainingConfig, fit, training_fields
+from core.models.neural.training import (
+    BatchedDataset,
+    Progress,
+    TrainingConfig,
+    fit,
+    seed_everything,
+    training_fields,
+)
 from core.models.neural.trajectory_net import TrajectoryNet, gaussian_nll, masked_mse
 from core.pipeline.checks import number
 from core.raster.source import SceneRasterSource, with_output_px
@@ -100,6 +107,7 @@ class NeuralTrajectoryModel(PredictionModel):
         super().__init__(config, params)
         self.net = self.build_net()
         self.progress: Progress | None = None
+        self._files: dict[str, bytes] | None = None  # exported artifacts, kept so a re-save does not re-export
 
     def build_net(self) -> TrajectoryNet:
         c = self.config
@@ -125,9 +133,12 @@ class NeuralTrajectoryModel(PredictionModel):
         usable = data.future_valid[:, 0] & data.features["history"]["history_valid"][:, -1]
         if not usable.any():
             raise ConfigError("no training sample has a current position and a future", model=self.name)
-        sub = _take(data, np.flatnonzero(usable))
+        sub = data.take(np.flatnonzero(usable))
+        self._files = None
         ds = TrajectoryDataset(sub, self.config.steps, self._rasters(sub))
         initial = self.params.pop("_warm_state", None)
+        seed_everything(self.config.seed)
+        self.net = self.build_net()  # seeded initialisation: the same config and data give the same weights
         result = fit(self.net, ds, sub.groups(), self.loss, training_fields(self.config), self.progress,
                      channels_last=self.uses_map, initial_state=initial)
         self.params["fit"] = result.report()
@@ -179,13 +190,18 @@ class NeuralTrajectoryModel(PredictionModel):
         return self.config.steps
 
     def artifacts(self) -> dict[str, bytes]:
-        buf = io.BytesIO()
-        torch.save(self.net.state_dict(), buf)
-        return {"state_dict.pt": buf.getvalue(), "model.onnx": onnx_export.export_trajectory(self)}
+        if self._files is None:
+            buf = io.BytesIO()
+            torch.save(self.net.state_dict(), buf)
+            self._files = {"state_dict.pt": buf.getvalue(), "model.onnx": onnx_export.export_trajectory(self)}
+        return self._files
 
     def load_artifacts(self, files: dict[str, bytes]) -> None:
+        if "state_dict.pt" not in files:
+            raise ConfigError("model files lack state_dict.pt", model=self.name, files=sorted(files))
         state = torch.load(io.BytesIO(files["state_dict.pt"]), map_location="cpu", weights_only=True)
         self.net.load_state_dict(state)
+        self._files = dict(files)
 
     def warm_start_from(self, other: PredictionModel) -> bool:
         if type(other) is not type(self) or _arch(other.config) != _arch(self.config):
@@ -197,15 +213,6 @@ class NeuralTrajectoryModel(PredictionModel):
 def _arch(config: Any) -> dict[str, Any]:
     names = {f.name for f in dataclasses.fields(TrainingConfig)}
     return {k: v for k, v in dataclasses.asdict(config).items() if k not in names and k != "init_weights"}
-
-
-def _take(data: TrainingData, rows: np.ndarray) -> TrainingData:
-    return TrainingData(
-        {sub: {k: v[rows] for k, v in cols.items()} for sub, cols in data.features.items()},
-        data.future_xy[rows], data.future_valid[rows], data.step_s,
-        None if data.keys is None else {k: v[rows] for k, v in data.keys.items()},
-        None if data.log_index is None else data.log_index[rows], data.rasters,
-        None if data.labels is None else {k: v[rows] for k, v in data.labels.items()})
 
 
 class LSTMModel(NeuralTrajectoryModel):

@@ -1,0 +1,107 @@
+"""Train and evaluate every model on real NGSIM areas through the service, as a user would: import the
+CommonRoad scenarios, upload over HTTP, run a job on the embedded worker, print the report tables.
+
+    .venv/bin/python bench/ngsim_models.py --area lanker2 [--config '{"models": {...}}'] [--out report.json]
+    .venv/bin/python bench/ngsim_models.py --area us101 --then lanker2   # second job warm-starts from the first
+
+The held-out logs are whole overlap groups (scenarios that share vehicles), about a quarter of the area,
+so no vehicle of the evaluation appears in training. Figures go to docs/benchmarks.md with the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from machine import describe
+
+from api.cli.client import FleetcastClient
+from api.cli.demo import free_port, wait_ready
+from api.cli.report_tables import report_tables, to_markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+# Both NGSIM sites lie in this box in Los Angeles.
+GEOFENCE = [[-118.40, 34.10], [-118.30, 34.10], [-118.30, 34.18], [-118.40, 34.18]]
+AREAS = {"lanker2": "USA_Lanker-2_*.xml.gz", "lanker1": "USA_Lanker-1_*.xml.gz", "us101": "USA_US101-*.xml.gz"}
+
+
+def held_out(groups: list[list[str]], share: float = 0.25) -> list[str]:
+    """Whole overlap groups from the end of the sorted list until `share` of the logs is held out."""
+    ordered = sorted((sorted(g) for g in groups), key=lambda g: g[0])
+    total = sum(len(g) for g in ordered)
+    out: list[str] = []
+    for g in reversed(ordered):
+        if len(out) >= share * total:
+            break
+        out += g
+    return out
+
+
+def run_area(c: FleetcastClient, area: str, data: Path, tmp: Path, body: dict) -> tuple[dict, str]:
+    from core.importers.commonroad_scenarios import import_commonroad
+
+    imported = import_commonroad(sorted(data.glob(AREAS[area])), tmp / area)
+    c.ensure_area(area, GEOFENCE, (34.14, -118.36), f"NGSIM {area}")
+    if len(imported) == 1:
+        c.upload_map(area, imported[0].map_path)
+    else:
+        # US-101 comes as many short road sections, each its own map id and frame: one area cannot
+        # have one map for them, so it trains without one (history-based models; the rest are skipped).
+        print(f"{area}: {len(imported)} map ids; no map uploaded", flush=True)
+    ids = {p.stem: c.upload_log(area, p)["id"] for a in imported for p in a.log_paths}
+    c.wait_logs(area, list(ids.values()), timeout_s=600)
+    eval_names = held_out([g for a in imported for g in a.overlap_groups])
+    job = c.start_job(area, eval_log_ids=[ids[n] for n in eval_names], **body)
+    print(f"{area}: {len(ids) - len(eval_names)} training logs, held out {sorted(eval_names)}; job {job['id']}",
+          flush=True)
+    job = c.follow_job(job["id"], timeout_s=6 * 3600, poll_s=5.0)
+    if job["state"] != "succeeded":
+        raise SystemExit(f"job failed: {json.dumps(job, indent=1)[:3000]}")
+    return c.report(job["bundle_id"]), job["bundle_id"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--area", choices=sorted(AREAS), default="lanker2")
+    parser.add_argument("--then", choices=sorted(AREAS), help="a second area, warm-started from the first's bundle")
+    parser.add_argument("--models", help="comma-separated; default every model")
+    parser.add_argument("--config", default="{}", help="job config overrides (JSON)")
+    parser.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/ngsim")
+    parser.add_argument("--out", type=Path, help="write the report(s) as JSON here")
+    args = parser.parse_args()
+    body = {"config": json.loads(args.config), "models": args.models.split(",") if args.models else None}
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
+        env["FLEETCAST_HOME_DIR"] = str(tmp / "home")
+        port = free_port()
+        proc = subprocess.Popen([sys.executable, "-m", "api.cli.main", "serve", "--port", str(port)], env=env,
+                                cwd=ROOT, stdout=open(tmp / "serve.log", "wb"), stderr=subprocess.STDOUT)
+        try:
+            url = f"http://127.0.0.1:{port}"
+            wait_ready(url, proc)
+            c = FleetcastClient(url, (tmp / "home" / "admin-key.txt").read_text().strip())
+            print(f"machine: {describe()}", flush=True)
+            first, bundle_id = run_area(c, args.area, args.data, tmp, body)
+            reports = {args.area: first}
+            if args.then:
+                warm = {**body, "warm_start_bundle_id": bundle_id}
+                reports[args.then], _ = run_area(c, args.then, args.data, tmp, warm)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=60)
+    for area, report in reports.items():
+        print(f"\n## {area} (bundle v{report['bundle_version']})\n")
+        for table in report_tables(report):
+            print(to_markdown(table) + "\n")
+    if args.out:
+        args.out.write_text(json.dumps(reports, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,76 @@
+"""The train, tune and evaluate stages: load a job's rows from the feature store, call core, store
+content-addressed results (a redelivered or retried task finds its finished output and reuses it)."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from core import __version__ as code_version
+from core.models.base import PredictionModel
+from core.pipeline import steps
+from core.pipeline.config import config_hash
+from workers.model_store import load_models, save_models
+from workers.stages import StageContext
+from workers.training_data import job_rows
+from workers.warm_start import source_models
+
+
+def models_key(ctx: StageContext, stage: str) -> str:
+    h = config_hash(stage, code_version, ctx.cfg.as_dict(), sorted(log.sha256 for log in ctx.train_logs),
+                    [log.topics for log in ctx.train_logs], ctx.spec.get("warm_start_bundle_id"))
+    return f"models/{stage}/{h}"
+
+
+def eval_key(ctx: StageContext) -> str:
+    h = config_hash("evaluate", models_key(ctx, "tune"), sorted(log.sha256 for log in ctx.eval_logs))
+    return f"reports/evaluate/{h}.json"
+
+
+def stage_train(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+    prefix = models_key(ctx, "train")
+    if ctx.blobs.exists(f"{prefix}/models.json"):
+        _, extra = load_models(ctx.blobs, prefix)
+        return prefix, {"reused": True, "samples": extra.get("samples")}
+    configured = steps.build_models(ctx.cfg)
+    data = job_rows(ctx, ctx.train_logs, training=True, models=configured)
+    warm = source_models(ctx)
+    models, fit_stats = steps.fit_models(ctx.cfg, data, ctx.progress, warm)
+    save_models(ctx.blobs, prefix, models, {"fit": fit_stats, "samples": int(len(data))})
+    skipped = sorted(n for n, s in fit_stats.items() if "skipped" in s)
+    return prefix, {"samples": int(len(data)), "models_trained": len(models), "models_skipped": len(skipped)}
+
+
+def stage_tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+    prefix = models_key(ctx, "tune")
+    if ctx.blobs.exists(f"{prefix}/models.json"):
+        return prefix, {"reused": True}
+    models, extra = load_models(ctx.blobs, models_key(ctx, "train"))
+    data = job_rows(ctx, ctx.train_logs, training=False)
+    tuning = steps.tune_models(ctx.cfg, models, data, ctx.progress)
+    save_models(ctx.blobs, prefix, models, {**extra, "tuning": tuning})
+    return prefix, {"windows": int(len(data)), "models_tuned": len(tuning)}
+
+
+def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+    key = eval_key(ctx)
+    if ctx.blobs.exists(key):
+        return key, {"reused": True}
+    models, _ = load_models(ctx.blobs, models_key(ctx, "tune"))
+    source = source_models(ctx)
+    data = job_rows(ctx, ctx.eval_logs, training=False, models={**models, **(source or {})})
+    metrics = steps.evaluate_models(ctx.cfg, models, data, ctx.progress)
+    doc: dict[str, Any] = {"metrics": metrics, "windows": int(len(data))}
+    if source:
+        # The source area's bundle, unchanged, on this area's held-out rows: what adaptation gains.
+        doc["zero_shot"] = {"bundle_id": ctx.spec["warm_start_bundle_id"],
+                            "metrics": steps.evaluate_models(ctx.cfg, _comparable(source, models), data)}
+    ctx.blobs.put_bytes(key, json.dumps(doc).encode())
+    return key, {"windows": int(len(data)), "models_evaluated": len(models)}
+
+
+def _comparable(source: dict[str, PredictionModel], models: dict[str, PredictionModel]) -> dict[str, PredictionModel]:
+    return {name: m for name, m in source.items() if name in models}
+
+
+STAGE_FUNCTIONS = {"train": stage_train, "tune": stage_tune, "evaluate": stage_evaluate}
