@@ -10,6 +10,7 @@ from core import __version__ as code_version
 from core.models.base import PredictionModel
 from core.pipeline import steps
 from core.pipeline.config import config_hash
+from storage.blobs import BlobStore
 from workers.model_store import load_models, save_models
 from workers.stages import StageContext
 from workers.training_data import job_rows
@@ -35,10 +36,30 @@ def stage_train(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     configured = steps.build_models(ctx.cfg)
     data = job_rows(ctx, ctx.train_logs, training=True, models=configured)
     warm = source_models(ctx)
-    models, fit_stats = steps.fit_models(ctx.cfg, data, ctx.progress, warm)
+    checkpoints = {name: BlobCheckpoint(ctx.blobs, f"checkpoints/{prefix}/{name}.pt") for name in configured}
+    models, fit_stats = steps.fit_models(ctx.cfg, data, ctx.progress, warm, checkpoints.get)
     save_models(ctx.blobs, prefix, models, {"fit": fit_stats, "samples": int(len(data))})
+    for ckpt in checkpoints.values():  # the final weights are in the models' artifacts now
+        ckpt.discard()
     skipped = sorted(n for n, s in fit_stats.items() if "skipped" in s)
     return prefix, {"samples": int(len(data)), "models_trained": len(models), "models_skipped": len(skipped)}
+
+
+class BlobCheckpoint:
+    """A learned model's per-epoch training state in the blob store (core.models.neural.training.fit)."""
+
+    def __init__(self, blobs: BlobStore, key: str) -> None:
+        self.blobs, self.key = blobs, key
+
+    def load(self) -> bytes | None:
+        return self.blobs.get_bytes(self.key) if self.blobs.exists(self.key) else None
+
+    def save(self, data: bytes) -> None:
+        self.blobs.put_bytes(self.key, data)  # atomic: a crash mid-write leaves the previous epoch's state
+
+    def discard(self) -> None:
+        if self.blobs.exists(self.key):
+            self.blobs.delete(self.key)
 
 
 def stage_tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:

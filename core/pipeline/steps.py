@@ -97,9 +97,10 @@ def skip_reason(model: PredictionModel, data: TrainingData) -> str | None:
 
 
 def fit_models(cfg: JobConfig, data: TrainingData, progress: Progress = _noop,
-               warm_start: dict[str, PredictionModel] | None = None) -> tuple[dict[str, PredictionModel],
-                                                                            dict[str, Any]]:
-    """Fit every configured model that applies; the others are reported as skipped, with the reason."""
+               warm_start: dict[str, PredictionModel] | None = None,
+               checkpoints: Callable[[str], Any] | None = None) -> tuple[dict[str, PredictionModel], dict[str, Any]]:
+    """Fit every configured model that applies; the others are reported as skipped, with the reason.
+    `checkpoints(name)` gives a learned model the place to keep its per-epoch state (resume on retry)."""
     models = build_models(cfg)
     fitted: dict[str, PredictionModel] = {}
     stats: dict[str, Any] = {}
@@ -112,6 +113,8 @@ def fit_models(cfg: JobConfig, data: TrainingData, progress: Progress = _noop,
         warm = source is not None and model.warm_start_from(source)
         if hasattr(model, "progress"):
             model.progress = _sub_progress(progress, i, len(models), name)
+        if checkpoints is not None and hasattr(model, "checkpoint"):
+            model.checkpoint = checkpoints(name)
         t0 = time.perf_counter()
         stats[name] = {**model.fit(data), "fit_seconds": round(time.perf_counter() - t0, 2), "warm_started": warm}
         fitted[name] = model

@@ -8,12 +8,14 @@ and the best-so-far weights.
 from __future__ import annotations
 
 import copy
+import io
 import math
+import os
 import random
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -28,6 +30,15 @@ Batch = dict[str, torch.Tensor]
 LossFn = Callable[[nn.Module, Batch], tuple[torch.Tensor, int]]
 # progress(fraction done, counters) — the worker turns this into the job's progress and heartbeat
 Progress = Callable[[float, dict[str, Any]], None]
+
+
+class Checkpointer(Protocol):
+    """Where fit keeps its state after every epoch (the worker: the blob store), so a redelivered or
+    retried training task resumes at the next epoch instead of starting over."""
+
+    def load(self) -> bytes | None: ...
+
+    def save(self, data: bytes) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -45,7 +56,7 @@ class TrainingConfig:
     grad_clip: float = 1.0
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
-    loader_workers: int = 0
+    loader_workers: int = -1  # -1: none on the CPU, min(8, cores - 1) on CUDA (rasters render there)
     bf16: bool = True  # autocast on CUDA only; CPU trains in fp32
 
     def __post_init__(self) -> None:
@@ -60,7 +71,7 @@ class TrainingConfig:
         number(s, "max_validation_samples", self.max_validation_samples, 0, 10**9, integer=True)
         number(s, "grad_clip", self.grad_clip, 0.0, 1e6)
         number(s, "seed", self.seed, 0, 2**31 - 1, integer=True)
-        number(s, "loader_workers", self.loader_workers, 0, 64, integer=True)
+        number(s, "loader_workers", self.loader_workers, -1, 64, integer=True)
         if self.device not in ("auto", "cpu", "cuda"):
             raise ConfigError("device must be auto, cpu or cuda", section=s, key="device", value=self.device)
 
@@ -152,12 +163,20 @@ def _passthrough(batch: Batch) -> Batch:
     return batch
 
 
+def loader_workers(cfg: TrainingConfig, device: torch.device) -> int:
+    if cfg.loader_workers >= 0:
+        return cfg.loader_workers
+    return min(8, max((os.cpu_count() or 1) - 1, 0)) if device.type == "cuda" else 0
+
+
 def make_loader(dataset: BatchedDataset, indices: np.ndarray, cfg: TrainingConfig, shuffle: bool,
-                epoch_sampler: _EpochSampler | None = None, pin: bool = False) -> DataLoader:
+                epoch_sampler: _EpochSampler | None = None, device: torch.device | None = None) -> DataLoader:
     sampler: Sampler[int] | list[int] = epoch_sampler if shuffle and epoch_sampler else indices.tolist()
+    device = device or torch.device("cpu")
+    workers = loader_workers(cfg, device)
     return DataLoader(dataset, batch_size=cfg.batch_size, sampler=sampler, collate_fn=_passthrough,
-                      num_workers=cfg.loader_workers, pin_memory=pin, drop_last=False,
-                      persistent_workers=cfg.loader_workers > 0, worker_init_fn=_seed_worker)
+                      num_workers=workers, pin_memory=device.type == "cuda", drop_last=False,
+                      persistent_workers=workers > 0, worker_init_fn=_seed_worker)
 
 
 def _seed_worker(worker_id: int) -> None:
@@ -178,8 +197,11 @@ def to_device(batch: Mapping[str, torch.Tensor], device: torch.device, channels_
 
 def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn: LossFn, cfg: TrainingConfig,
         progress: Progress | None = None, channels_last: bool = False,
-        initial_state: dict[str, torch.Tensor] | None = None) -> FitResult:
-    """Train `module` on `dataset` (rows grouped by log in `groups`) and return the best weights."""
+        initial_state: dict[str, torch.Tensor] | None = None, checkpoint: Checkpointer | None = None) -> FitResult:
+    """Train `module` on `dataset` (rows grouped by log in `groups`) and return the best weights.
+
+    With a `checkpoint`, the loop's whole state is saved after every epoch and, when one is found at
+    the start, training resumes after its epoch with the same sample order it would have had."""
     seed_everything(cfg.seed)
     device = pick_device(cfg.device)
     if initial_state is not None:
@@ -194,8 +216,8 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
     if len(train_idx) == 0:
         raise ConfigError("no training samples", samples=len(groups))
     sampler = _EpochSampler(train_idx, cfg.seed, cfg.max_train_samples)
-    train_loader = make_loader(dataset, train_idx, cfg, True, sampler, pin=device.type == "cuda")
-    val_loader = make_loader(dataset, val_idx, cfg, False, pin=device.type == "cuda") if len(val_idx) else None
+    train_loader = make_loader(dataset, train_idx, cfg, True, sampler, device)
+    val_loader = make_loader(dataset, val_idx, cfg, False, device=device) if len(val_idx) else None
     steps_per_epoch = max(1, math.ceil(len(sampler) / cfg.batch_size))
     opt = torch.optim.AdamW(module.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.learning_rate, total_steps=cfg.epochs * steps_per_epoch,
@@ -207,7 +229,22 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
     trained = 0
     train_seconds = 0.0  # optimiser steps incl. loading, without validation: the throughput figure
     t_start = time.perf_counter()
-    for epoch in range(cfg.epochs):
+    first_epoch = 0
+    saved = checkpoint.load() if checkpoint is not None else None
+    if saved is not None:
+        state = torch.load(io.BytesIO(saved), map_location=device, weights_only=False)
+        module.load_state_dict(state["module"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        best, stale, trained, train_seconds = state["best"], state["stale"], state["trained"], state["train_seconds"]
+        result.history, result.best_epoch, result.best_val_loss = state["history"], state["best_epoch"], \
+            state["best_val_loss"]
+        result.state_dict = state["best_state"]
+        first_epoch = state["epoch"] + 1
+        if state.get("stopped"):
+            first_epoch = cfg.epochs
+            result.stopped_early = True
+    for epoch in range(first_epoch, cfg.epochs):
         sampler.epoch = epoch
         module.train()
         total, count = 0.0, 0
@@ -251,7 +288,16 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
             stale += 1
             if stale >= cfg.patience:
                 result.stopped_early = True
-                break
+        if checkpoint is not None:
+            buf = io.BytesIO()
+            torch.save({"epoch": epoch, "module": module.state_dict(), "optimizer": opt.state_dict(),
+                        "scheduler": sched.state_dict(), "best": best, "stale": stale, "trained": trained,
+                        "train_seconds": train_seconds, "history": result.history, "best_epoch": result.best_epoch,
+                        "best_val_loss": result.best_val_loss, "best_state": result.state_dict,
+                        "stopped": result.stopped_early}, buf)
+            checkpoint.save(buf.getvalue())
+        if result.stopped_early:
+            break
     result.seconds = time.perf_counter() - t_start
     result.train_samples_per_s = trained / train_seconds if train_seconds > 0 else 0.0
     module.load_state_dict(result.state_dict)

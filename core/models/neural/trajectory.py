@@ -25,6 +25,7 @@ from core.models.inputs import (
 from core.models.neural import onnx_export
 from core.models.neural.training import (
     BatchedDataset,
+    Checkpointer,
     Progress,
     TrainingConfig,
     fit,
@@ -107,6 +108,7 @@ class NeuralTrajectoryModel(PredictionModel):
         super().__init__(config, params)
         self.net = self.build_net()
         self.progress: Progress | None = None
+        self.checkpoint: Checkpointer | None = None
         self._files: dict[str, bytes] | None = None  # exported artifacts, kept so a re-save does not re-export
 
     def build_net(self) -> TrajectoryNet:
@@ -140,7 +142,7 @@ class NeuralTrajectoryModel(PredictionModel):
         seed_everything(self.config.seed)
         self.net = self.build_net()  # seeded initialisation: the same config and data give the same weights
         result = fit(self.net, ds, sub.groups(), self.loss, training_fields(self.config), self.progress,
-                     channels_last=self.uses_map, initial_state=initial)
+                     channels_last=self.uses_map, initial_state=initial, checkpoint=self.checkpoint)
         self.params["fit"] = result.report()
         self.params["warm_started"] = initial is not None
         self.params["signature"] = onnx_export.trajectory_signature(self)

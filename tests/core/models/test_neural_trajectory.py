@@ -94,3 +94,42 @@ def test_warm_start_only_between_matching_architectures():
     assert LSTMModel.from_overrides({**FAST, "epochs": 3}).warm_start_from(a)  # training fields may differ
     assert not LSTMModel.from_overrides({**FAST, "hidden": 64}).warm_start_from(a)
     assert not ConstantVelocityModel().warm_start_from(a)
+
+
+class _MemoryCheckpoint:
+    def __init__(self) -> None:
+        self.data: bytes | None = None
+        self.saves = 0
+
+    def load(self) -> bytes | None:
+        return self.data
+
+    def save(self, data: bytes) -> None:
+        self.data, self.saves = data, self.saves + 1
+
+
+def test_interrupted_fit_resumes_from_its_checkpoint_to_the_same_weights():
+    data = arc_rows(96, seed=5)
+    cfg = {**FAST, "epochs": 3, "batch_size": 32}
+    straight = LSTMModel.from_overrides(cfg)
+    straight.fit(data)
+
+    ckpt = _MemoryCheckpoint()
+    crashing = LSTMModel.from_overrides(cfg)
+    crashing.checkpoint = ckpt
+
+    def crash(_fraction, counters):
+        if counters.get("epoch") == 3 and "step" in counters:
+            raise RuntimeError("worker lost")
+
+    crashing.progress = crash
+    with pytest.raises(RuntimeError, match="worker lost"):
+        crashing.fit(data)
+    assert ckpt.saves == 2  # epochs 1 and 2 finished
+
+    resumed = LSTMModel.from_overrides(cfg)
+    resumed.checkpoint = ckpt
+    report = resumed.fit(data)
+    assert [h["epoch"] for h in report["history"]] == [1, 2, 3] and ckpt.saves == 3
+    for (k, a), (_, b) in zip(straight.net.state_dict().items(), resumed.net.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k
