@@ -19,6 +19,7 @@ _LOCATIONS: dict[str, str] = {
     "semantic_lstm_uncertainty": "core.models.neural.trajectory:SemanticLSTMUncertaintyModel",
     "junction_exit": "core.models.neural.junction_exit:JunctionExitModel",
     "lane_sequence": "core.models.neural.lane_sequence:LaneSequenceModel",
+    "pedestrian": "core.models.neural.pedestrian:PedestrianModel",
 }
 
 MODEL_NAMES: tuple[str, ...] = tuple(_LOCATIONS)

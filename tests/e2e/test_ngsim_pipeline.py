@@ -14,13 +14,21 @@ from mcap.reader import make_reader
 
 from api.cli.client import FleetcastClient
 from core.bundles.archive import read_verified_bundle
-from core.models.registry import BASELINES
+from core.models.neural.onnx_export import run_onnx
+from core.models.registry import DEFAULT_MODELS
 
 pytestmark = [pytest.mark.slow]
 
 TRAIN = ["USA_Lanker-2_10_T-1", "USA_Lanker-2_11_T-1", "USA_Lanker-2_12_T-1", "USA_Lanker-2_17_T-1"]
 # Its own group both by shared trajectories and by shared vehicle ids: no leak into training.
 HELD_OUT = "USA_Lanker-2_15_T-1"
+# Every model, on a schedule small enough for CI: what is checked is that each trains on the workers,
+# exports, bundles and is evaluated on the same held-out windows, not how accurate it gets.
+_TINY_NET = {"epochs": 1, "max_train_samples": 64, "max_validation_samples": 64, "batch_size": 32}
+_TINY_MAP = {**_TINY_NET, "raster_px": 64, "width_mult": 0.25, "map_dim": 8, "hidden": 16, "embed": 8}
+TINY_MODELS = {"lstm": {**_TINY_NET, "hidden": 16, "embed": 8}, "semantic_lstm": _TINY_MAP,
+               "semantic_lstm_uncertainty": _TINY_MAP, "junction_exit": _TINY_NET, "lane_sequence": _TINY_NET,
+               "pedestrian": _TINY_NET}
 GEOFENCE = [[-118.365, 34.135], [-118.355, 34.135], [-118.355, 34.145], [-118.365, 34.145]]
 
 
@@ -74,7 +82,7 @@ def test_ngsim_end_to_end(service, lanker, tmp_path):
     rows = c.wait_logs("lankershim", list(ids.values()), timeout_s=120)
     assert all(r["status"] == "valid" for r in rows), [r["reason"] for r in rows]
 
-    job = c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]], models=list(BASELINES))
+    job = c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]], config={"models": TINY_MODELS})
     assert sorted(job["train_log_ids"]) == sorted(ids[n] for n in TRAIN)
     job = c.follow_job(job["id"], timeout_s=600)
     assert job["state"] == "succeeded", job
@@ -109,3 +117,47 @@ def test_ngsim_end_to_end(service, lanker, tmp_path):
     assert labels["priority"]["normal"] == labels["samples"]  # NGSIM has no ego: the documented fallback
     kf3 = next(m for m in report["metrics"]["kalman"]["overall"] if m["horizon_s"] == 3.0)
     assert kf3["count"] == count and kf3["ade_m"] > 0
+    _check_learned_models(manifest, files, report)
+
+    # Moving to a new area: a job warm-started from this bundle reports it zero-shot beside its own.
+    warm = c.follow_job(c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]], config={"models": TINY_MODELS},
+                                    warm_start_bundle_id=meta["id"])["id"], timeout_s=600)
+    assert warm["state"] == "succeeded", warm
+    warm_report = c.report(warm["bundle_id"])
+    assert warm_report["zero_shot"]["bundle_id"] == meta["id"]
+    zs = warm_report["zero_shot"]["metrics"]["lstm"]["overall"]
+    assert [m["count"] for m in zs] == [m["count"] for m in warm_report["metrics"]["lstm"]["overall"]]
+    assert warm_report["training"]["fit"]["lstm"]["warm_started"] is True
+
+
+def _check_learned_models(manifest: dict, files: dict[str, bytes], report: dict) -> None:
+    fit = report["training"]["fit"]
+    assert set(fit) == set(DEFAULT_MODELS)
+    # NGSIM records cars only: the pedestrian model has nothing to learn from and says so.
+    assert "pedestrian" in fit["pedestrian"]["skipped"] or "no rows" in fit["pedestrian"]["skipped"]
+    trained = {n for n, f in fit.items() if "skipped" not in f}
+    assert trained == set(DEFAULT_MODELS) - {"pedestrian"} == set(manifest["models"])
+    cv = {m["horizon_s"]: m["count"] for m in report["metrics"]["constant_velocity"]["overall"]}
+    for name in ("lstm", "semantic_lstm", "semantic_lstm_uncertainty"):
+        # The same held-out windows for every trajectory model, baselines included.
+        assert {m["horizon_s"]: m["count"] for m in report["metrics"][name]["overall"]} == cv
+        assert report["metrics"][name]["by_behaviour"]["straight"][1]["count"] > 0
+    unc = {u["horizon_s"]: u for u in report["metrics"]["semantic_lstm_uncertainty"]["uncertainty"]}
+    assert unc[3.0]["count"] == cv[3.0] and 0 <= unc[3.0]["inside_1sigma"] <= unc[3.0]["inside_2sigma"] <= 1
+    for name in ("junction_exit", "lane_sequence"):
+        res = report["metrics"][name]
+        assert res["model"]["count"] == res["baseline"]["count"] > 0
+    for name in trained - {"constant_velocity", "kalman"}:
+        entry = manifest["models"][name]
+        assert entry["backend"] == "onnx" and entry["signature"]["inputs"], name
+        graph = files[entry["artifacts"]["model.onnx"]]
+        feeds = {i["name"]: _example_input(i) for i in entry["signature"]["inputs"]}
+        (out, *_) = run_onnx(graph, feeds)
+        assert out.shape[0] == 2 and np.isfinite(out).all(), name
+
+
+def _example_input(spec: dict) -> np.ndarray:
+    shape = [2 if d == "batch" else int(d) for d in spec["shape"]]
+    if spec["dtype"] == "bool":
+        return np.ones(shape, dtype=bool)
+    return np.random.default_rng(0).random(shape, dtype=np.float32)

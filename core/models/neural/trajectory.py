@@ -45,6 +45,7 @@ class LSTMConfig(TrainingConfig):
     step_s: float = 0.1
     hidden: int = 128
     embed: int = 64
+    velocity_prior: bool = True  # predict corrections to constant velocity (trajectory_net.TrajectoryNet)
 
     def __post_init__(self) -> None:
         TrainingConfig.__post_init__(self)
@@ -116,7 +117,8 @@ class NeuralTrajectoryModel(PredictionModel):
         return TrajectoryNet(steps=c.steps, hidden=c.hidden, embed=c.embed,
                              map_dim=getattr(c, "map_dim", 0) if self.uses_map else 0,
                              uncertainty=self.uncertainty, width_mult=getattr(c, "width_mult", 1.0),
-                             init_weights=getattr(c, "init_weights", None))
+                             init_weights=getattr(c, "init_weights", None), step_s=c.step_s,
+                             velocity_prior=c.velocity_prior)
 
     def _rasters(self, data: TrainingData) -> SceneRasterSource | None:
         if not self.uses_map:

@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from core.errors import ConfigError
-from core.models.inputs import HISTORY_CHANNELS, POSITION_SCALE_M
+from core.models.inputs import HISTORY_CHANNELS, POSITION_SCALE_M, SPEED_SCALE_MPS
 
 SIGMA_MIN_M = 0.01
 RHO_MAX = 0.99
@@ -56,9 +56,12 @@ class RasterEncoder(nn.Module):
 
 class TrajectoryNet(nn.Module):
     def __init__(self, steps: int = 30, hidden: int = 128, embed: int = 64, map_dim: int = 0,
-                 uncertainty: bool = False, width_mult: float = 1.0, init_weights: str | None = None) -> None:
+                 uncertainty: bool = False, width_mult: float = 1.0, init_weights: str | None = None,
+                 step_s: float = 0.1, velocity_prior: bool = True) -> None:
         super().__init__()
-        self.steps, self.uncertainty = steps, uncertainty
+        self.steps, self.uncertainty, self.velocity_prior = steps, uncertainty, velocity_prior
+        # Scaled displacement per step of an obstacle at the speed channel's value, along its heading.
+        self.prior_gain = SPEED_SCALE_MPS * step_s / POSITION_SCALE_M
         self.encoder = RasterEncoder(map_dim, width_mult, init_weights) if map_dim > 0 else None
         self.history_embed = nn.Sequential(nn.Linear(len(HISTORY_CHANNELS), embed), nn.ReLU())
         self.history_lstm = nn.LSTM(embed, hidden, batch_first=True)
@@ -66,6 +69,11 @@ class TrajectoryNet(nn.Module):
         self.decoder = nn.LSTMCell(embed, hidden)
         out = 5 if uncertainty else 2
         self.head = nn.Sequential(nn.Linear(hidden + map_dim, hidden), nn.ReLU(), nn.Linear(hidden, out))
+        if velocity_prior:
+            # The head learns a correction to constant velocity: zero at initialisation, so an untrained
+            # network already predicts the baseline and training spends its capacity on what CV misses.
+            nn.init.zeros_(self.head[-1].weight)
+            nn.init.zeros_(self.head[-1].bias)
 
     def forward(self, history: torch.Tensor, raster: torch.Tensor | None = None) -> torch.Tensor:
         b = history.shape[0]
@@ -73,12 +81,14 @@ class TrajectoryNet(nn.Module):
         h, c = h[0], c[0]
         context = self.encoder(raster) if self.encoder is not None else None
         pos = history.new_zeros(b, 2)  # current position, scaled obstacle frame
-        step = history.new_zeros(b, 2)
+        prior = torch.zeros_like(pos)
+        if self.velocity_prior:
+            prior = torch.stack([history[:, -1, 4] * self.prior_gain, torch.zeros_like(history[:, -1, 4])], dim=1)
         outputs = []
         for _ in range(self.steps):
             feat = h if context is None else torch.cat([h, context], dim=1)
             raw = self.head(feat)
-            step = raw[:, :2]
+            step = prior + raw[:, :2]
             pos = pos + step
             if self.uncertainty:
                 sigma = F.softplus(raw[:, 2:4]) + SIGMA_MIN_M / POSITION_SCALE_M
