@@ -43,6 +43,19 @@ def import_commonroad(
                    f"another); hold out whole groups: {area.overlap_groups_path}")
 
 
+@import_app.command("eth-ucy")
+def import_eth_ucy(
+    files: list[Path] = typer.Argument(..., exists=True, dir_okay=False, help="ETH/UCY scene text files"),
+    out: Path = typer.Option(..., "--out", help="Output directory"),
+    encoding: str = typer.Option("json", help="Message encoding of the logs: json or protobuf"),
+) -> None:
+    """Pedestrian scenes (frame, id, x, y at 2.5 Hz) → one drive log per scene, resampled to 0.1 s."""
+    from core.importers.eth_ucy import import_eth_ucy as run
+
+    for scene in run(sorted(files), out, encoding=encoding):
+        typer.echo(f"{scene.scene}: {scene.log_path} ({scene.n_tracks} pedestrians, {scene.n_frames} frames)")
+
+
 def main() -> None:
     """Entry point: domain and connection errors end with one readable line, not a traceback."""
     import sys

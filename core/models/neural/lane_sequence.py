@@ -3,7 +3,7 @@ as Apollo's cruise model gives one per lane sequence.
 
 Each candidate is its centreline points ahead (docs/annotation.md, `lane_sequence` sub-key) and the
 obstacle's offset from it, encoded by an MLP shared across candidates and scored together with the
-obstacle's history encoding; a masked softmax over the K candidate slots (junction_exit.CandidateNet).
+obstacle's history encoding; a masked softmax over the K candidate slots (candidates.CandidateNet).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from core.labels.config import LabelConfig
 from core.models.inputs import POSITION_SCALE_M
-from core.models.neural.junction_exit import CandidateModel, CandidateModelConfig
+from core.models.neural.candidates import CandidateModel, CandidateModelConfig
 from core.pipeline.checks import number
 
 POINT_CHANNELS = ("forward", "left", "cos_heading_diff", "sin_heading_diff", "curvature", "valid")

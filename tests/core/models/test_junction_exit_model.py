@@ -12,7 +12,8 @@ from core.evaluation.classification import class_metrics
 from core.labels.classes import N_SECTORS, Special
 from core.models.base import OutputKind, TrainingData
 from core.models.class_heuristics import nearest_exit_by_heading
-from core.models.neural.junction_exit import JunctionExitModel, usable_rows
+from core.models.neural.candidates import usable_rows
+from core.models.neural.junction_exit import JunctionExitModel
 from core.models.neural.onnx_export import run_onnx
 
 TINY = {"epochs": 25, "batch_size": 64, "learning_rate": 5e-3, "hidden": 32, "embed": 16, "patience": 25,

@@ -147,7 +147,7 @@ def test_predict_is_refused_and_lane_points_are_validated():
 
 @pytest.mark.slow
 def test_on_ngsim_lankershim_the_model_matches_the_offset_rule(ngsim_dir, tmp_path):
-    from tests.core.test_junction_exit_model import NGSIM_FIT, ngsim_split
+    from tests.core.models.test_junction_exit_model import NGSIM_FIT, ngsim_split
 
     train, test = ngsim_split(ngsim_dir, tmp_path)
     model = LaneSequenceModel.from_overrides(NGSIM_FIT)
