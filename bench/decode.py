@@ -1,11 +1,14 @@
 """MCAP decode speed: read_log against bare `mcap` iteration over the same file, JSON and protobuf.
 
     .venv/bin/python bench/decode.py [--duration-s 300] [--vehicles 20] [--pedestrians 6] [--no-ego]
-                                     [--repeat 7]
+                                     [--repeat 7] [--no-revision-1]
 
 Builds one simulated drive log (core.sim.simulate: obstacles at 10 Hz, and unless --no-ego the ego's
 poses and an 8 s plan of 81 points every 100 ms), writes it with core.logs.writer.write_log in both
-encodings, and times, best of --repeat runs taken in turn so that load on the machine hits all alike:
+encodings — protobuf in the current schema revision (obstacles and plan points as packed columns) and,
+unless --no-revision-1, also in revision 1 (a message per obstacle and per point, as older logs are)
+— and times on each file, best of --repeat runs taken in turn so that load on the machine hits all
+alike:
 
 - bare: `mcap.reader.make_reader(f, decoder_factories=[json, protobuf]).iter_decoded_messages()` over
   every message. Payloads are decoded, nothing more: json.loads for json channels, and for protobuf
@@ -46,7 +49,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from core.logs.reader import read_log, read_reference
 from core.logs.tracks import tracks_from_log
-from core.logs.writer import write_log
+from core.logs.writer import Encoding, ProtobufRevision, write_log
 from core.sim import simulate
 
 
@@ -100,6 +103,7 @@ def main() -> None:
     parser.add_argument("--pedestrians", type=int, default=6)
     parser.add_argument("--no-ego", action="store_true", help="obstacles only: no poses, no plans")
     parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--no-revision-1", action="store_true", help="skip the protobuf revision 1 file")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -114,12 +118,15 @@ def main() -> None:
     print(f"log: {args.duration_s:g} s simulated (seed {args.seed}, {args.vehicles} vehicles, "
           f"{args.pedestrians} pedestrians): {len(log.frames)} frames, {obstacles} obstacle samples, "
           f"{len(log.ego_poses)} poses, {len(log.plans)} plans with {points} points; best of {args.repeat}")
+    files: list[tuple[str, Encoding, ProtobufRevision]] = [("json", "json", 2), ("protobuf", "protobuf", 2)]
+    if not args.no_revision_1:
+        files.append(("protobuf, schema revision 1", "protobuf", 1))
     with tempfile.TemporaryDirectory() as tmp:
-        for encoding in ("json", "protobuf"):
-            path = Path(tmp) / f"drive-{encoding}.mcap"
-            write_log(path, log, encoding=encoding)
+        for n, (label, encoding, revision) in enumerate(files):
+            path = Path(tmp) / f"drive-{n}.mcap"
+            write_log(path, log, encoding=encoding, protobuf_revision=revision)
             times = best_times(path, args.repeat)
-            print(f"\n{encoding} ({path.stat().st_size / 2**20:.1f} MiB)")
+            print(f"\n{label} ({path.stat().st_size / 2**20:.1f} MiB)")
             for name, seconds in times.items():
                 print(f"  {name:<20} {seconds * 1000:8.1f} ms  {seconds / times['bare']:5.2f}x bare")
 

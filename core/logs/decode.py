@@ -3,7 +3,9 @@
 Two encodings are accepted (docs/log-format.md):
 - protobuf: the class is built from the FileDescriptorSet embedded in the file (mcap_protobuf's
   DecoderFactory), then checked field by field against the canonical descriptor, so a file compiled
-  from an older or foreign .proto is rejected up front instead of failing on its first message;
+  from a foreign .proto is rejected up front instead of failing on its first message. A schema of
+  revision 1 (without the column fields of revision 2) is accepted, and its messages read in the
+  message-per-obstacle and message-per-point form;
 - json: the file must embed a JSON Schema, but messages are validated against the project's canonical
   JSON Schema for the topic, since a third party's copy may be stale or permissive.
 
@@ -14,14 +16,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from itertools import accumulate
 from typing import Any
 
 from fastjsonschema import JsonSchemaValueException
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
 from google.protobuf.message import DecodeError
-from google.protobuf.message import Message as PbMessage
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import McapError
 from mcap.records import Schema
@@ -36,7 +38,16 @@ from core.logs.contract import (
     PlannedPoint,
     PlannedTrajectory,
 )
-from core.logs.schemas import PROTO_NAMES, MessageKind, json_validator, message_class
+from core.logs.schemas import (
+    OBSTACLE_COLUMNS,
+    POINT_COLUMNS,
+    POLYGON_COLUMNS,
+    PROTO_NAMES,
+    REVISION_2_FIELDS,
+    MessageKind,
+    json_validator,
+    message_class,
+)
 from core.logs.validate import ContractError
 
 Decoded = PerceptionFrame | EgoPose | PlannedTrajectory | LogMetadata
@@ -154,16 +165,22 @@ class _ProtobufFactory(DecoderFactory):
                 f"the channel's protobuf schema {schema.name!r} cannot be loaded"
                 f" from its FileDescriptorSet: {exc}"
             ) from exc
-        _check_compatible(descriptor, message_class(self._kind).DESCRIPTOR, "")
+        added = REVISION_2_FIELDS.get(self._kind, ())
+        _check_compatible(descriptor, message_class(self._kind).DESCRIPTOR, "", added)
         self.descriptor = descriptor
         kind, max_obstacles = self._kind, self._max_obstacles
+        # After _check_compatible a schema has all of revision 2's column fields or none of them.
+        columns = bool(added) and added[0] in descriptor.fields_by_name
         if kind is MessageKind.FRAME:
             type_map = _type_map(descriptor)
             type_names = _type_names(descriptor)
 
             def convert(msg: Any) -> Decoded:
-                _check_obstacle_count(len(msg.obstacles), max_obstacles)
-                return _frame_from_pb(msg, type_map, type_names)
+                return _frame_from_pb(msg, type_map, type_names, max_obstacles, columns)
+        elif kind is MessageKind.PLAN:
+
+            def convert(msg: Any) -> Decoded:
+                return _plan_from_pb(msg, columns)
         else:
             convert = _FROM_PROTOBUF[kind]
 
@@ -203,13 +220,24 @@ def _type_desc(field: FieldDescriptor) -> str:
     return f"repeated {base}" if field.is_repeated else base
 
 
-def _check_compatible(embedded: Descriptor, canonical: Descriptor, path: str) -> None:
+def _check_compatible(
+    embedded: Descriptor, canonical: Descriptor, path: str, added: tuple[str, ...] = ()
+) -> None:
     """Every canonical field must exist in the embedded schema with the same type; extra embedded
-    fields are allowed, so a newer writer can add fields without breaking this reader."""
+    fields are allowed, so a newer writer can add fields without breaking this reader. The fields
+    `added` by schema revision 2 may be missing, all together (a revision 1 schema)."""
+    missing = [name for name in added if name not in embedded.fields_by_name]
+    if missing and len(missing) != len(added):
+        raise ContractError(
+            f"the embedded schema {embedded.full_name!r} has some of the column fields of schema"
+            f" revision 2 but not {', '.join(map(repr, missing))}; a schema has all of them or none"
+        )
     for field in canonical.fields:
         other = embedded.fields_by_name.get(field.name)
         where = f"{path}{field.name}"
         if other is None:
+            if field.name in missing:
+                continue
             raise ContractError(
                 f"the embedded schema {embedded.full_name!r} has no field {where!r}"
                 f" ({_type_desc(field)}); see core/logs/schemas/fleetcast_log.proto"
@@ -243,32 +271,82 @@ def _type_map(frame_descriptor: Descriptor) -> dict[int, ObstacleType]:
     return out
 
 
-def _frame_from_pb(
-    msg: PbMessage, type_map: dict[int, ObstacleType], type_names: dict[int, str]
-) -> PerceptionFrame:
-    obstacles = []
-    for i, o in enumerate(msg.obstacles):  # type: ignore[attr-defined]
-        obstacle_type = type_map.get(o.type)
-        if obstacle_type is None:
-            name = type_names.get(o.type, "not in the schema's enum")
+def _uses_columns(msg: Any, columns: tuple[str, ...], rows: str) -> bool:
+    """Whether a revision 2 message carries its obstacles (points) as columns; raises when it also
+    has them as messages in `rows`. A message with neither is read as an empty list either way."""
+    if not any(len(getattr(msg, name)) for name in columns):
+        return False
+    if len(getattr(msg, rows)):
+        raise ContractError(
+            f"the message has both {rows} and their columns ({', '.join(columns)}); it must use one form",
+            rows,
+        )
+    return True
+
+
+def _check_lengths(msg: Any, columns: tuple[str, ...], n: int, what: str) -> None:
+    for name in columns:
+        if len(getattr(msg, name)) != n:
             raise ContractError(
-                f"obstacle type {o.type} ({name}) is not one of {_TYPE_NAMES}; an unclassified"
+                f"column {name} has {len(getattr(msg, name))} values for {n} {what}; the columns must line up",
+                name,
+            )
+
+
+def _obstacle_rows(msg: Any) -> Iterator[tuple[Any, ...]]:
+    """A revision 2 frame's obstacle columns as rows (track_id, type, x, ..., width, polygon)."""
+    n = len(msg.track_id)
+    _check_lengths(msg, OBSTACLE_COLUMNS, n, "obstacles")
+    sizes = list(msg.polygon_size)
+    if sizes and len(sizes) != n:
+        raise ContractError(
+            f"column polygon_size has {len(sizes)} values for {n} obstacles; it is empty (no footprints) or"
+            " has one value per obstacle",
+            "polygon_size",
+        )
+    _check_lengths(msg, POLYGON_COLUMNS[1:], sum(sizes), "polygon points (the sum of polygon_size)")
+    ends = list(accumulate(sizes))
+    xs, ys = list(msg.polygon_x), list(msg.polygon_y)
+    polygons = [tuple(zip(xs[end - size:end], ys[end - size:end], strict=True))
+                for size, end in zip(sizes, ends, strict=True)] or [()] * n
+    return zip(*(getattr(msg, name) for name in OBSTACLE_COLUMNS), polygons, strict=True)
+
+
+def _frame_from_pb(
+    msg: Any, type_map: dict[int, ObstacleType], type_names: dict[int, str], max_obstacles: int,
+    columns: bool,
+) -> PerceptionFrame:
+    if columns and _uses_columns(msg, OBSTACLE_COLUMNS + POLYGON_COLUMNS, "obstacles"):
+        _check_obstacle_count(len(msg.track_id), max_obstacles)
+        rows = _obstacle_rows(msg)
+    else:
+        _check_obstacle_count(len(msg.obstacles), max_obstacles)
+        rows = ((o.track_id, o.type, o.x, o.y, o.heading, o.vx, o.vy, o.length, o.width,
+                 tuple((p.x, p.y) for p in o.polygon)) for o in msg.obstacles)
+    obstacles = []
+    for i, (track_id, type_number, x, y, heading, vx, vy, length, width, polygon) in enumerate(rows):
+        obstacle_type = type_map.get(type_number)
+        if obstacle_type is None:
+            name = type_names.get(type_number, "not in the schema's enum")
+            raise ContractError(
+                f"obstacle type {type_number} ({name}) is not one of {_TYPE_NAMES}; an unclassified"
                 f" obstacle is {_PB_TYPE_PREFIX}UNKNOWN",
                 f"obstacles[{i}].type",
             )
-        polygon = tuple((p.x, p.y) for p in o.polygon) or None
-        obstacles.append(
-            Obstacle(o.track_id, obstacle_type, o.x, o.y, o.heading, o.vx, o.vy, o.length, o.width, polygon)
-        )
-    return PerceptionFrame(msg.timestamp_ns, obstacles)  # type: ignore[attr-defined]
+        obstacles.append(Obstacle(track_id, obstacle_type, x, y, heading, vx, vy, length, width, polygon or None))
+    return PerceptionFrame(msg.timestamp_ns, obstacles)
 
 
 def _pose_from_pb(m: Any) -> EgoPose:
     return EgoPose(m.timestamp_ns, m.x, m.y, m.heading, m.vx, m.vy)
 
 
-def _plan_from_pb(m: Any) -> PlannedTrajectory:
-    points = [PlannedPoint(p.relative_time_s, p.x, p.y, p.heading, p.speed) for p in m.points]
+def _plan_from_pb(m: Any, columns: bool) -> PlannedTrajectory:
+    if columns and _uses_columns(m, POINT_COLUMNS, "points"):
+        _check_lengths(m, POINT_COLUMNS, len(m.relative_time_s), "points")
+        points = list(map(PlannedPoint, *(getattr(m, name) for name in POINT_COLUMNS)))
+    else:
+        points = [PlannedPoint(p.relative_time_s, p.x, p.y, p.heading, p.speed) for p in m.points]
     return PlannedTrajectory(m.timestamp_ns, points)
 
 
@@ -334,6 +412,5 @@ _FROM_JSON: dict[MessageKind, Callable[[Any], Decoded]] = {
 }
 _FROM_PROTOBUF: dict[MessageKind, Callable[[Any], Decoded]] = {
     MessageKind.POSE: _pose_from_pb,
-    MessageKind.PLAN: _plan_from_pb,
     MessageKind.METADATA: _metadata_from_pb,
 }

@@ -1,8 +1,10 @@
 """Write a DriveLog as an MCAP drive log that read_log (and any third-party MCAP tool) reads.
 
 Each channel embeds the schema the reader expects: the JSON Schema from core/logs/schemas for json,
-the checked-in FileDescriptorSet for protobuf. The log is validated first, written to a temporary
-file beside the target and moved into place, so a failed write never leaves a partial log behind.
+the checked-in FileDescriptorSet for protobuf. Protobuf frames and plans are written in schema
+revision 2's column form (one packed column per field instead of a message per obstacle and per
+point), unless revision 1 is asked for. The log is validated first, written to a temporary file
+beside the target and moved into place, so a failed write never leaves a partial log behind.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import json
 import os
 import tempfile
 from collections.abc import Callable, Iterator
-from functools import cache
+from functools import cache, partial
 from typing import Any, Literal
 
 from mcap.writer import CompressionType, Writer
@@ -30,15 +32,19 @@ from core.logs.contract import (
     Topics,
 )
 from core.logs.schemas import (
+    OBSTACLE_COLUMNS,
+    POINT_COLUMNS,
     PROTO_NAMES,
     MessageKind,
     descriptor_set_bytes,
     json_schema_text,
     message_class,
+    revision_1_descriptor_set_bytes,
 )
 from core.logs.validate import DEFAULT_TOPICS, check_topics, validate_log
 
 Encoding = Literal["json", "protobuf"]
+ProtobufRevision = Literal[1, 2]
 
 
 def write_log(
@@ -46,12 +52,16 @@ def write_log(
     log: DriveLog,
     encoding: Encoding = "json",
     topics: Topics = DEFAULT_TOPICS,
+    protobuf_revision: ProtobufRevision = 2,
 ) -> None:
     """Write `log` to `path` atomically. Raises LogRejected, writing nothing, when the log breaks the
     contract, so read_log accepts whatever this writes (up to the reader's limits, which are policy
-    of the reading side and not checked here)."""
-    if encoding not in _SERIALIZERS:
+    of the reading side and not checked here). `protobuf_revision=1` writes the schema revision that
+    readers from before revision 2 understand (docs/log-format.md, "Protobuf schema revisions")."""
+    if encoding not in ("json", "protobuf"):
         raise ConfigError(f"encoding must be 'json' or 'protobuf', not {encoding!r}", field="encoding")
+    if protobuf_revision not in _PB_BUILDERS:
+        raise ConfigError(f"protobuf_revision must be 1 or 2, not {protobuf_revision!r}", field="protobuf_revision")
     file = os.fspath(path)
     check_topics(topics)
     validate_log(log, topics, file)
@@ -59,7 +69,7 @@ def write_log(
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as stream:
-            _write(stream, log, encoding, topics)
+            _write(stream, log, encoding, topics, protobuf_revision)
             stream.flush()
             os.fsync(stream.fileno())
         # mkstemp creates 0600; a log is read by other processes (workers, tools) like any file.
@@ -71,12 +81,13 @@ def write_log(
         raise
 
 
-def _write(stream: Any, log: DriveLog, encoding: Encoding, topics: Topics) -> None:
+def _write(stream: Any, log: DriveLog, encoding: Encoding, topics: Topics, revision: ProtobufRevision) -> None:
     # zstd: the mcap package depends on zstandard, so compression costs no extra dependency.
     # Data CRCs on as well as chunk CRCs: the reader checks every CRC it is given.
     writer = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)
     writer.start(profile="", library=f"fleetcast {__version__}")
-    serialize = _SERIALIZERS[encoding]
+    serialize = _to_json if encoding == "json" else partial(_to_protobuf, _PB_BUILDERS[revision])
+    register = partial(_register, writer, encoding=encoding, revision=revision)
     streams: list[Iterator[tuple[int, int, bytes]]] = []
     for kind, topic, messages in (
         (MessageKind.FRAME, topics.obstacles, log.frames),
@@ -84,10 +95,10 @@ def _write(stream: Any, log: DriveLog, encoding: Encoding, topics: Topics) -> No
         (MessageKind.PLAN, topics.plan, log.plans),
     ):
         if kind is MessageKind.FRAME or messages:
-            channel = _register(writer, kind, topic, encoding)
+            channel = register(kind, topic)
             streams.append(_serialized(serialize, kind, channel, messages))
     if log.metadata != LogMetadata():
-        channel = _register(writer, MessageKind.METADATA, topics.metadata, encoding)
+        channel = register(MessageKind.METADATA, topics.metadata)
         first_ns = log.frames[0].timestamp_ns if log.frames else 0
         writer.add_message(channel, first_ns, serialize(MessageKind.METADATA, log.metadata), first_ns)
     # Interleaved by time, so tools that stream the file (players, the reader's linear pass) see the
@@ -105,11 +116,12 @@ def _serialized(
         yield m.timestamp_ns, channel, serialize(kind, m)
 
 
-def _register(writer: Writer, kind: MessageKind, topic: str, encoding: Encoding) -> int:
+def _register(writer: Writer, kind: MessageKind, topic: str, encoding: Encoding, revision: ProtobufRevision) -> int:
     if encoding == "json":
         schema = writer.register_schema(PROTO_NAMES[kind], "jsonschema", json_schema_text(kind).encode())
     else:
-        schema = writer.register_schema(PROTO_NAMES[kind], "protobuf", descriptor_set_bytes())
+        data = descriptor_set_bytes() if revision == 2 else revision_1_descriptor_set_bytes()
+        schema = writer.register_schema(PROTO_NAMES[kind], "protobuf", data)
     return writer.register_channel(topic, encoding, schema)
 
 
@@ -159,6 +171,33 @@ def _pb_type_numbers() -> dict[str, int]:
 
 
 def _frame_pb(m: PerceptionFrame) -> Any:
+    """Revision 2: the obstacles as columns."""
+    msg = message_class(MessageKind.FRAME)(timestamp_ns=m.timestamp_ns)
+    obstacles = m.obstacles
+    if not obstacles:
+        return msg
+    numbers = _pb_type_numbers()
+    msg.track_id.extend([o.track_id for o in obstacles])
+    msg.type.extend([numbers[str(o.type)] for o in obstacles])
+    for name in OBSTACLE_COLUMNS[2:]:  # x ... width
+        getattr(msg, name).extend([getattr(o, name) for o in obstacles])
+    if any(o.polygon for o in obstacles):
+        msg.polygon_size.extend([len(o.polygon or ()) for o in obstacles])
+        msg.polygon_x.extend([px for o in obstacles for px, _ in o.polygon or ()])
+        msg.polygon_y.extend([py for o in obstacles for _, py in o.polygon or ()])
+    return msg
+
+
+def _plan_pb(m: PlannedTrajectory) -> Any:
+    """Revision 2: the points as columns."""
+    msg = message_class(MessageKind.PLAN)(timestamp_ns=m.timestamp_ns)
+    for name in POINT_COLUMNS:
+        getattr(msg, name).extend([getattr(p, name) for p in m.points])
+    return msg
+
+
+def _frame_pb_revision_1(m: PerceptionFrame) -> Any:
+    """Revision 1: one Obstacle message per obstacle."""
     msg = message_class(MessageKind.FRAME)(timestamp_ns=m.timestamp_ns)
     numbers = _pb_type_numbers()
     for o in m.obstacles:
@@ -177,7 +216,8 @@ def _pose_pb(m: EgoPose) -> Any:
     )
 
 
-def _plan_pb(m: PlannedTrajectory) -> Any:
+def _plan_pb_revision_1(m: PlannedTrajectory) -> Any:
+    """Revision 1: one PlannedPoint message per point."""
     msg = message_class(MessageKind.PLAN)(timestamp_ns=m.timestamp_ns)
     for p in m.points:
         msg.points.add(relative_time_s=p.relative_time_s, x=p.x, y=p.y, heading=p.heading, speed=p.speed)
@@ -190,19 +230,13 @@ def _metadata_pb(m: LogMetadata) -> Any:
     )
 
 
-_PB_BUILDERS: dict[MessageKind, Callable[[Any], Any]] = {
-    MessageKind.FRAME: _frame_pb,
-    MessageKind.POSE: _pose_pb,
-    MessageKind.PLAN: _plan_pb,
-    MessageKind.METADATA: _metadata_pb,
+_PB_BUILDERS: dict[ProtobufRevision, dict[MessageKind, Callable[[Any], Any]]] = {
+    2: {MessageKind.FRAME: _frame_pb, MessageKind.POSE: _pose_pb, MessageKind.PLAN: _plan_pb,
+        MessageKind.METADATA: _metadata_pb},
+    1: {MessageKind.FRAME: _frame_pb_revision_1, MessageKind.POSE: _pose_pb,
+        MessageKind.PLAN: _plan_pb_revision_1, MessageKind.METADATA: _metadata_pb},
 }
 
 
-def _to_protobuf(kind: MessageKind, m: Any) -> bytes:
-    return _PB_BUILDERS[kind](m).SerializeToString()
-
-
-_SERIALIZERS: dict[Encoding, Callable[[MessageKind, Any], bytes]] = {
-    "json": _to_json,
-    "protobuf": _to_protobuf,
-}
+def _to_protobuf(builders: dict[MessageKind, Callable[[Any], Any]], kind: MessageKind, m: Any) -> bytes:
+    return builders[kind](m).SerializeToString()

@@ -12,11 +12,11 @@ from mcap.records import Channel, Message
 from core.errors import ConfigError
 from core.logs.columnar import Undecided
 from core.logs.columnar.from_json import JsonFrames, JsonPlans, JsonPoses
-from core.logs.columnar.from_protobuf import ProtobufFrames, ProtobufPlans, ProtobufPoses, same_layout
+from core.logs.columnar.from_protobuf import ProtobufFrames, ProtobufPlans, ProtobufPoses, layout_revision
 from core.logs.contract import DriveLog, Topics
 from core.logs.decode import ChannelDecoder, channel_decoder
 from core.logs.records import RecordPass, check_end, records
-from core.logs.schemas import MessageKind, message_class
+from core.logs.schemas import MessageKind
 from core.logs.validate import (
     ContractError,
     LogLimits,
@@ -145,9 +145,10 @@ def _bulk(kind: MessageKind, decoder: ChannelDecoder, max_obstacles: int) -> Col
     if decoder.encoding == "json":
         return {MessageKind.FRAME: lambda: JsonFrames(max_obstacles), MessageKind.POSE: JsonPoses,
                 MessageKind.PLAN: JsonPlans}[kind]()
-    if decoder.descriptor is None or not same_layout(decoder.descriptor, message_class(kind).DESCRIPTOR):
-        return None
     descriptor = decoder.descriptor
-    return {MessageKind.FRAME: lambda: ProtobufFrames(descriptor, max_obstacles),
-            MessageKind.POSE: lambda: ProtobufPoses(descriptor),
-            MessageKind.PLAN: lambda: ProtobufPlans(descriptor)}[kind]()
+    revision = None if descriptor is None else layout_revision(descriptor, kind)
+    if descriptor is None or revision is None:
+        return None
+    return {MessageKind.FRAME: lambda: ProtobufFrames(descriptor, revision, max_obstacles),
+            MessageKind.POSE: lambda: ProtobufPoses(descriptor, revision),
+            MessageKind.PLAN: lambda: ProtobufPlans(descriptor, revision)}[kind]()

@@ -1,6 +1,10 @@
 """The log contract's schemas as files: `fleetcast_log.proto` (with its compiled FileDescriptorSet
 `fleetcast_log.fds`) and one JSON Schema per message kind. Writers embed them in every log; the reader
 validates JSON messages against the canonical JSON Schemas here, whatever schema a file embeds.
+
+The protobuf schema has two revisions (docs/log-format.md, "Protobuf schema revisions"): revision 2, the .proto
+here, added column fields to PerceptionFrame and PlannedTrajectory; revision 1 is the same file without
+them (revision_1_descriptor_set_bytes). Writers embed revision 2; logs embedding revision 1 stay valid.
 """
 
 from __future__ import annotations
@@ -46,10 +50,35 @@ JSON_SCHEMA_PATHS: dict[MessageKind, Path] = {
 }
 
 
+# The fields revision 2 added, by message kind: the obstacle and point columns (protobuf only; JSON
+# messages keep one object per obstacle and per point).
+OBSTACLE_COLUMNS = ("track_id", "type", "x", "y", "heading", "vx", "vy", "length", "width")
+POLYGON_COLUMNS = ("polygon_size", "polygon_x", "polygon_y")
+POINT_COLUMNS = ("relative_time_s", "x", "y", "heading", "speed")
+REVISION_2_FIELDS: dict[MessageKind, tuple[str, ...]] = {
+    MessageKind.FRAME: OBSTACLE_COLUMNS + POLYGON_COLUMNS,
+    MessageKind.PLAN: POINT_COLUMNS,
+}
+
+
 @cache
 def descriptor_set_bytes() -> bytes:
     """The serialized FileDescriptorSet that protobuf channels embed as their schema data."""
     return DESCRIPTOR_SET_PATH.read_bytes()
+
+
+@cache
+def revision_1_descriptor_set_bytes() -> bytes:
+    """The FileDescriptorSet of schema revision 1 (the checked-in set without REVISION_2_FIELDS): what
+    logs written before revision 2 embed, and what write_log embeds when asked for revision 1."""
+    added = {PROTO_NAMES[kind].rpartition(".")[2]: names for kind, names in REVISION_2_FIELDS.items()}
+    descriptor_set = FileDescriptorSet.FromString(descriptor_set_bytes())
+    (file,) = descriptor_set.file
+    for message in file.message_type:
+        kept = [f for f in message.field if f.name not in added.get(message.name, ())]
+        del message.field[:]
+        message.field.extend(kept)
+    return descriptor_set.SerializeToString(deterministic=True)
 
 
 @cache

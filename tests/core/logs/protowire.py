@@ -26,3 +26,7 @@ def f64(number: int, value: float) -> bytes:
 
 def nested(number: int, payload: bytes) -> bytes:
     return tag(number, 2) + varint(len(payload)) + payload
+
+
+def packed_f64(number: int, values: list[float]) -> bytes:
+    return nested(number, b"".join(struct.pack("<d", v) for v in values))

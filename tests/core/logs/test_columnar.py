@@ -15,7 +15,7 @@ import pytest
 from mcap.reader import make_reader
 
 from core.errors import LogRejected
-from core.logs.columnar import Undecided
+from core.logs.columnar import Undecided, from_protobuf
 from core.logs.columnar.reading import read_columnar
 from core.logs.columnar.store import LazyFrame, LazyPlan
 from core.logs.contract import DriveLog
@@ -24,7 +24,7 @@ from core.logs.schemas import MessageKind, descriptor_set_bytes, message_class
 from core.logs.validate import DEFAULT_TOPICS, LogLimits
 from core.logs.writer import write_log
 from core.sim import simulate
-from tests.core.logs.protowire import f64, nested, tag, varint
+from tests.core.logs.protowire import f64, nested, packed_f64, tag, varint
 from tests.core.logs.raw_mcap import T0_NS, RawChannel, schema_file, write_raw
 from tests.core.logs.samples import sample_log
 
@@ -66,11 +66,12 @@ def check_agreement(path: Path, limits: LogLimits = LIMITS) -> tuple[DriveLog | 
     return fast, reference
 
 
-@pytest.mark.parametrize("encoding", ["json", "protobuf"])
-def test_valid_logs_take_the_fast_pass_with_the_reference_result(tmp_path, encoding):
+@pytest.mark.parametrize(("encoding", "revision"), [("json", 2), ("protobuf", 2), ("protobuf", 1)],
+                         ids=["json", "protobuf", "protobuf-revision-1"])
+def test_valid_logs_take_the_fast_pass_with_the_reference_result(tmp_path, encoding, revision):
     for name, log in {"sample": sample_log(), "sim": simulate(3, duration_s=8.0)}.items():
         path = tmp_path / f"{name}.mcap"
-        write_log(path, log, encoding=encoding)
+        write_log(path, log, encoding=encoding, protobuf_revision=revision)
         fast, reference = check_agreement(path, LogLimits())
         assert fast is not None, "a valid log written by write_log should not need the reference pass"
         assert isinstance(fast.frames[0], LazyFrame) and isinstance(fast.plans[0], LazyPlan)
@@ -328,3 +329,172 @@ def test_canonical_message_class_round_trips_through_the_hand_encoder():
     parsed = message_class(MessageKind.FRAME).FromString(frame_bytes(0, [obstacle_bytes(order=[9, 3, 1, 8, 2, 5, 4])]))
     assert parsed.timestamp_ns == T0_NS and parsed.obstacles[0].track_id == "car-1"
     assert parsed.obstacles[0].x == 1.5 and parsed.obstacles[0].width == 1.8
+
+
+# --- protobuf schema revision 2: obstacles and points as columns ------------------------------------
+
+FRAME, PLAN = message_class(MessageKind.FRAME), message_class(MessageKind.PLAN)
+
+
+def _column_frames() -> list[Any]:
+    frames = []
+    for k in range(3):
+        f = FRAME(timestamp_ns=T0_NS + k * 100_000_000, track_id=["car-1", "ped-2", "u"], type=[1, 2, 4],
+                  x=[1.5 + k, -3.0, 7.0], y=[2.0, 0.1 * k, 8.0], heading=[0.25, 1.5, 0.0], vx=[5.0, 0.0, 0.0],
+                  vy=[0.0, 1.0, 0.0], length=[4.5, 0.5, 0.0], width=[1.8, 0.5, 0.0], polygon_size=[3, 0, 0],
+                  polygon_x=[0.5, 2.0, 2.0], polygon_y=[0.0, 0.0, 1.5])
+        frames.append(f)
+    return frames
+
+
+def _column_plans() -> list[Any]:
+    return [PLAN(timestamp_ns=T0_NS + k * 100_000_000, relative_time_s=[0.5, 1.0, 1.5], x=[0.0, 5.0, 10.0],
+                 y=[0.0, 0.0, 0.5], heading=[0.0, 0.0, 0.1], speed=[10.0, 10.0, 9.5]) for k in range(3)]
+
+
+def _write_pb_columns(path: Path, frames: list[Any], plans: list[Any] | None = None) -> Path:
+    messages = {"/perception/obstacles": [f if isinstance(f, bytes) else f.SerializeToString() for f in frames]}
+    if plans is not None:
+        messages["/planning/trajectory"] = [p if isinstance(p, bytes) else p.SerializeToString() for p in plans]
+    return _write_pb_log(path, messages)
+
+
+def _to_rows(f: Any) -> None:
+    # The same obstacles as Obstacle messages (the form of one message per obstacle) in place of columns.
+    for i in range(len(f.track_id)):
+        f.obstacles.add(track_id=f.track_id[i], type=f.type[i], x=f.x[i], y=f.y[i], heading=f.heading[i],
+                        vx=f.vx[i], vy=f.vy[i], length=f.length[i], width=f.width[i])
+    for name in ("track_id", "type", "x", "y", "heading", "vx", "vy", "length", "width", "polygon_size",
+                 "polygon_x", "polygon_y"):
+        f.ClearField(name)
+
+
+def _set_item(column: Any, index: int, value: Any) -> None:
+    column[index] = value
+
+
+@pytest.mark.parametrize(
+    ("change", "outcome"),
+    [
+        (lambda f: None, True),
+        (lambda f: _set_item(f.x, 1, -0.0), True),
+        (lambda f: [f.ClearField(n) for n in ("polygon_size", "polygon_x", "polygon_y")], True),  # no footprints
+        (lambda f: (f.polygon_size.__setitem__(1, 3), f.polygon_x.extend([5, 6, 6]), f.polygon_y.extend([0, 0, 1])),
+         True),  # a second footprint
+        (lambda f: [f.ClearField(n.name) for n, _ in f.ListFields() if n.name != "timestamp_ns"], True),  # empty
+        (lambda f: _to_rows(f), "declined"),  # a channel mixing the two forms: valid, left to the reference
+        (lambda f: f.x.append(9.0), False),
+        (lambda f: f.y.pop(), False),
+        (lambda f: f.track_id.append("extra"), False),
+        (lambda f: f.obstacles.add(track_id="row", type=1), False),  # both forms in one frame
+        (lambda f: _set_item(f.track_id, 1, "car-1"), False),
+        (lambda f: _set_item(f.track_id, 2, ""), False),
+        (lambda f: _set_item(f.type, 0, 0), False),
+        (lambda f: _set_item(f.type, 0, 7), False),
+        (lambda f: _set_item(f.x, 1, math.nan), False),
+        (lambda f: _set_item(f.vy, 2, -math.inf), False),
+        (lambda f: _set_item(f.length, 0, -1.0), False),
+        (lambda f: f.ClearField("polygon_size"), False),  # polygon_x/y left without sizes
+        (lambda f: f.polygon_size.pop(), False),  # neither empty nor one per obstacle
+        (lambda f: (f.polygon_size.__setitem__(0, 2), f.polygon_x.pop(), f.polygon_y.pop()), False),  # 2 points
+        (lambda f: f.polygon_x.append(1.0), False),
+        (lambda f: _set_item(f.polygon_y, 1, math.nan), False),
+    ],
+    ids=["valid", "minus-zero", "no-polygons", "two-polygons", "empty-frame", "mixed-forms", "x-longer",
+         "y-shorter", "track-id-longer", "both-forms", "repeated-id", "empty-id", "type-0", "type-7", "nan",
+         "inf", "negative-length", "no-polygon-size", "polygon-size-short", "polygon-2-points",
+         "polygon-x-longer", "polygon-nan"],
+)
+def test_protobuf_column_frames(tmp_path, change, outcome):
+    # outcome: True valid (and read by the fast pass), False rejected, "declined" valid but read by the
+    # reference pass.
+    frames = _column_frames()
+    change(frames[1])
+    fast, reference = check_agreement(_write_pb_columns(tmp_path / "t.mcap", frames), LogLimits())
+    assert (not isinstance(reference, LogRejected)) == bool(outcome)
+    assert (fast is not None) == (outcome is True)
+    if fast is not None:
+        assert isinstance(fast.frames[0], LazyFrame)
+
+
+def test_protobuf_column_frames_read_as_obstacles(tmp_path):
+    fast, reference = check_agreement(_write_pb_columns(tmp_path / "t.mcap", _column_frames()), LogLimits())
+    assert fast is not None
+    car, ped, unknown = fast.frames[2].obstacles
+    assert (car.track_id, car.type, car.x, car.width) == ("car-1", "vehicle", 3.5, 1.8)
+    assert car.polygon == ((0.5, 0.0), (2.0, 0.0), (2.0, 1.5)) and ped.polygon is None
+    assert (unknown.type, unknown.length) == ("unknown", 0.0)
+
+
+@pytest.mark.parametrize(
+    ("change", "outcome"),
+    [
+        (lambda p: None, True),
+        (lambda p: [p.ClearField(n) for n in ("relative_time_s", "x", "y", "heading", "speed")], True),
+        (lambda p: (p.points.add(relative_time_s=1.0), [p.ClearField(n) for n in
+                    ("relative_time_s", "x", "y", "heading", "speed")]), "declined"),  # mixed forms
+        (lambda p: p.speed.append(1.0), False),
+        (lambda p: p.relative_time_s.pop(), False),
+        (lambda p: p.points.add(relative_time_s=3.0), False),  # both forms in one plan
+        (lambda p: _set_item(p.relative_time_s, 2, 1.0), False),  # not increasing
+        (lambda p: _set_item(p.heading, 0, math.nan), False),
+    ],
+    ids=["valid", "empty-plan", "mixed-forms", "speed-longer", "time-shorter", "both-forms", "not-increasing",
+         "nan"],
+)
+def test_protobuf_column_plans(tmp_path, change, outcome):
+    plans = _column_plans()
+    change(plans[1])
+    fast, reference = check_agreement(_write_pb_columns(tmp_path / "t.mcap", _column_frames(), plans), LogLimits())
+    assert (not isinstance(reference, LogRejected)) == bool(outcome)
+    assert (fast is not None) == (outcome is True)
+    if fast is not None:
+        assert isinstance(fast.plans[0], LazyPlan)
+
+
+def _plan_bytes(k: int, columns: list[list[float]], encoding: str) -> bytes:
+    # Fields 3-7 as protobuf allows a parser to meet them: packed, packed in two parts, or one value each.
+    out = tag(1, 0) + varint(T0_NS + k * 100_000_000)
+    for number, values in enumerate(columns, start=3):
+        if encoding == "packed":
+            out += packed_f64(number, values)
+        elif encoding == "split":
+            out += packed_f64(number, values[:1]) + packed_f64(number, values[1:])
+        else:
+            out += b"".join(f64(number, v) for v in values)
+    return out
+
+
+@pytest.mark.parametrize("encoding", ["packed", "split", "unpacked"])
+def test_protobuf_columns_in_every_wire_encoding_read_alike(tmp_path, encoding):
+    columns = [[0.5, 1.0, 1.5], [0.0, 5.0, 10.0], [0.0, -0.0, 0.5], [0.0, 0.0, 0.1], [10.0, 10.0, 9.5]]
+    plans = [_plan_bytes(k, columns, encoding) for k in range(3)]
+    fast, reference = check_agreement(_write_pb_columns(tmp_path / "t.mcap", _column_frames(), plans), LogLimits())
+    assert fast is not None
+    assert [tuple(vars_of(p)) for p in fast.plans[1].points] == list(zip(*columns, strict=True))
+
+
+def vars_of(point: Any) -> tuple[float, ...]:
+    return (point.relative_time_s, point.x, point.y, point.heading, point.speed)
+
+
+def test_protobuf_columns_merged_in_batches_read_alike(tmp_path, monkeypatch):
+    # A long channel is merged in runs of messages; runs of a few hundred bytes make many here.
+    path = tmp_path / "sim.mcap"
+    write_log(path, simulate(5, duration_s=4.0), encoding="protobuf")
+    whole = fast_or_none(path, LogLimits())
+    monkeypatch.setattr(from_protobuf, "_MERGE_BATCH_BYTES", 300)
+    fast, reference = check_agreement(path, LogLimits())
+    assert fast is not None and fast == whole and repr(fast) == repr(whole)
+
+
+def test_protobuf_revision_1_schema_reads_the_message_form(tmp_path):
+    # A log as written before revision 2: the embedded schema has no column fields.
+    from tests.core.logs.test_schemas import REVISION_1_FDS
+
+    frames = [frame_bytes(k, [obstacle_bytes(x=k)]) for k in range(3)]
+    channel = RawChannel("/perception/obstacles", frames, message_encoding="protobuf",
+                         schema_encoding="protobuf", schema_data=REVISION_1_FDS.read_bytes())
+    fast, _ = check_agreement(write_raw(tmp_path / "t.mcap", [channel]))
+    assert fast is not None and isinstance(fast.frames[0], LazyFrame)
+    assert [f.obstacles[0].x for f in fast.frames] == [0.0, 1.0, 2.0]

@@ -260,3 +260,70 @@ def test_boolean_is_not_a_number(tmp_path):
     docs = [frame(0, [obstacle(heading=True)])]
     error = rejected(write_raw(tmp_path / "t.mcap", [frames_channel(docs)]))
     assert error.where["field"] == "obstacles[0].heading"
+
+
+def _column_frame(**columns) -> bytes:
+    values = {"track_id": ["a", "b"], "type": [1, 2], "x": [0.0, 1.0], "y": [0.0, 1.0], "heading": [0.0, 0.0],
+              "vx": [0.0, 0.0], "vy": [0.0, 0.0], "length": [1.0, 1.0], "width": [1.0, 1.0]}
+    return message_class(MessageKind.FRAME)(timestamp_ns=5, **{**values, **columns}).SerializeToString()
+
+
+def _protobuf_frames(tmp_path, messages: list[bytes], schema_data: bytes | None = None):
+    return write_raw(tmp_path / "t.mcap", [RawChannel(
+        OBSTACLES, messages, message_encoding="protobuf", schema_encoding="protobuf",
+        schema_data=schema_data or descriptor_set_bytes(),
+    )])
+
+
+@pytest.mark.parametrize(
+    ("columns", "field", "needle"),
+    [
+        ({"y": [0.0]}, "y", "column y has 1 values for 2 obstacles"),
+        ({"x": [0.0, math.nan]}, "obstacles[1].x", "finite"),
+        ({"type": [1, 0]}, "obstacles[1].type", "OBSTACLE_TYPE_UNSPECIFIED"),
+        ({"track_id": ["a", "a"]}, "obstacles[1].track_id", "appears twice"),
+        ({"polygon_size": [3]}, "polygon_size", "one value per obstacle"),
+        ({"polygon_size": [3, 0], "polygon_x": [0, 1, 1], "polygon_y": [0, 0]}, "polygon_y", "polygon points"),
+        ({"polygon_size": [0, 2], "polygon_x": [0, 1], "polygon_y": [0, 0]}, "obstacles[1].polygon", "at least 3"),
+    ],
+)
+def test_bad_obstacle_columns_protobuf(tmp_path, columns, field, needle):
+    error = rejected(_protobuf_frames(tmp_path, [_column_frame(), _column_frame(**columns)]))
+    assert needle in error.message
+    assert error.where["message_index"] == 1 and error.where["field"] == field
+
+
+def test_a_frame_with_both_forms_is_rejected(tmp_path):
+    pb = message_class(MessageKind.FRAME).FromString(_column_frame())
+    pb.obstacles.add(track_id="c", type=1)
+    error = rejected(_protobuf_frames(tmp_path, [pb.SerializeToString()]))
+    assert "both obstacles and their columns" in error.message and error.where["field"] == "obstacles"
+
+
+def test_a_plan_with_both_forms_or_uneven_columns_is_rejected(tmp_path):
+    plan = message_class(MessageKind.PLAN)
+    both = plan(timestamp_ns=5, relative_time_s=[1.0], x=[0.0], y=[0.0], heading=[0.0], speed=[1.0])
+    both.points.add(relative_time_s=2.0)
+    uneven = plan(timestamp_ns=6, relative_time_s=[1.0, 2.0], x=[0.0, 1.0], y=[0.0, 1.0], heading=[0.0], speed=[])
+    for messages, field, needle in [([both], "points", "both points and their columns"),
+                                    ([uneven], "heading", "column heading has 1 values for 2 points")]:
+        channel = RawChannel("/planning/trajectory", [m.SerializeToString() for m in messages],
+                             message_encoding="protobuf", schema_name="fleetcast.log.PlannedTrajectory",
+                             schema_encoding="protobuf", schema_data=descriptor_set_bytes())
+        frames = RawChannel(OBSTACLES, [_column_frame()], message_encoding="protobuf",
+                            schema_encoding="protobuf", schema_data=descriptor_set_bytes())
+        error = rejected(write_raw(tmp_path / "p.mcap", [frames, channel]))
+        assert needle in error.message and error.where["field"] == field
+        assert error.where["topic"] == "/planning/trajectory"
+
+
+def test_protobuf_schema_with_some_revision_2_columns_only(tmp_path):
+    from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+    fds = FileDescriptorSet.FromString(descriptor_set_bytes())
+    frame_proto = next(m for m in fds.file[0].message_type if m.name == "PerceptionFrame")
+    kept = [f for f in frame_proto.field if f.name != "polygon_y"]
+    del frame_proto.field[:]
+    frame_proto.field.extend(kept)
+    error = rejected(_protobuf_frames(tmp_path, [_column_frame()], fds.SerializeToString()))
+    assert "some of the column fields of schema revision 2 but not 'polygon_y'" in error.message

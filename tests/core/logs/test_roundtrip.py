@@ -9,16 +9,31 @@ from mcap.reader import make_reader
 from core.errors import ConfigError, LogRejected
 from core.logs.contract import Obstacle, ObstacleType, PerceptionFrame, Topics
 from core.logs.reader import log_stats, read_log
+from core.logs.schemas import MessageKind, descriptor_set_bytes, message_class, revision_1_descriptor_set_bytes
 from core.logs.writer import write_log
 from tests.core.logs.samples import T0_NS, sample_log
 
 
-@pytest.mark.parametrize("encoding", ["json", "protobuf"])
-def test_round_trip_preserves_every_field(tmp_path, encoding):
+@pytest.mark.parametrize(("encoding", "revision"), [("json", 2), ("protobuf", 2), ("protobuf", 1)],
+                         ids=["json", "protobuf", "protobuf-revision-1"])
+def test_round_trip_preserves_every_field(tmp_path, encoding, revision):
     log = sample_log()
     path = tmp_path / "drive.mcap"
-    write_log(path, log, encoding=encoding)
+    write_log(path, log, encoding=encoding, protobuf_revision=revision)
     assert read_log(path) == log
+
+
+@pytest.mark.parametrize("revision", [1, 2])
+def test_protobuf_revision_decides_the_embedded_schema_and_the_message_form(tmp_path, revision):
+    path = tmp_path / "drive.mcap"
+    write_log(path, sample_log(), encoding="protobuf", protobuf_revision=revision)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        schemas = {s.data for s in reader.get_summary().schemas.values()}
+        frame = next(m for _, c, m in reader.iter_messages(topics=["/perception/obstacles"]))
+    assert schemas == {descriptor_set_bytes() if revision == 2 else revision_1_descriptor_set_bytes()}
+    parsed = message_class(MessageKind.FRAME).FromString(frame.data)
+    assert (len(parsed.obstacles), len(parsed.track_id)) == ((0, 2) if revision == 2 else (2, 0))
 
 
 @pytest.mark.parametrize("encoding", ["json", "protobuf"])
@@ -100,6 +115,8 @@ def test_writer_refuses_what_the_reader_would_reject(tmp_path):
         write_log(tmp_path / "c.mcap", sample_log(), topics=Topics(pose="/perception/obstacles"))
     with pytest.raises(ConfigError, match="encoding"):
         write_log(tmp_path / "d.mcap", sample_log(), encoding="cbor")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="protobuf_revision"):
+        write_log(tmp_path / "e.mcap", sample_log(), encoding="protobuf", protobuf_revision=3)  # type: ignore[arg-type]
     assert os.listdir(tmp_path) == []
 
 
@@ -115,6 +132,7 @@ def test_empty_polygon_is_no_polygon_and_zero_size_is_allowed(tmp_path):
     unknown = Obstacle("u", ObstacleType.UNKNOWN, 1, 2, 0, 0, 0, 0.0, 0.0, polygon=None)
     frame = PerceptionFrame(T0_NS, [unknown])
     log = dataclasses.replace(sample_log(1), frames=[frame])
-    for encoding in ("json", "protobuf"):
-        write_log(tmp_path / f"{encoding}.mcap", log, encoding=encoding)
-        assert read_log(tmp_path / f"{encoding}.mcap").frames == [frame]
+    for encoding, revision in (("json", 2), ("protobuf", 2), ("protobuf", 1)):
+        path = tmp_path / f"{encoding}-{revision}.mcap"
+        write_log(path, log, encoding=encoding, protobuf_revision=revision)
+        assert read_log(path).frames == [frame]
