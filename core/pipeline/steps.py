@@ -80,6 +80,10 @@ def build_models(cfg: JobConfig) -> dict[str, PredictionModel]:
     return {name: model_class(name).from_overrides(cfg.model_overrides.get(name)) for name in cfg.models}
 
 
+# Feature sub-keys that exist only where the job's area has a map (docs/feature-store.md).
+MAP_SUB_KEYS = frozenset({"junction", "lane_sequence", "scene"})
+
+
 def skip_reason(model: PredictionModel, data: TrainingData) -> str | None:
     """Why a model cannot train or evaluate on these rows, or None when it can."""
     for sub in model.consumes:
@@ -87,7 +91,9 @@ def skip_reason(model: PredictionModel, data: TrainingData) -> str | None:
             if data.rasters is None:
                 return "needs the semantic-map raster, and the job's area has no map"
         elif sub not in data.features:
-            return f"needs the {sub!r} features, and the job's area has no map"
+            if sub in MAP_SUB_KEYS:
+                return f"needs the {sub!r} features, and the job's area has no map"
+            return f"needs the {sub!r} features, which these rows do not carry"
     label = getattr(model, "label_column", None)
     if label is not None and (data.labels is None or label not in data.labels or not (data.labels[label] >= 0).any()):
         return f"no rows carry a {label!r} label"

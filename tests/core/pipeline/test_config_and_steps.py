@@ -2,7 +2,9 @@ import numpy as np
 import pytest
 
 from core.errors import ConfigError
+from core.features.history import to_obstacle_frame
 from core.models.base import TrainingData
+from core.models.registry import BASELINES
 from core.pipeline.config import config_from_dict, config_hash, job_config
 from core.pipeline.steps import build_models, evaluate_models, tune_models
 
@@ -56,8 +58,23 @@ def test_tuning_picks_the_grid_point_with_the_lowest_ade_and_reports_the_grid():
 
 
 def test_evaluation_reports_every_model_and_horizon():
-    cfg = job_config(None, None)
+    cfg = job_config(list(BASELINES), None)
     res = evaluate_models(cfg, build_models(cfg), _manoeuvring_data(50))
     assert set(res) == {"constant_velocity", "kalman"}
     counts = [m["count"] for m in res["kalman"]["overall"]]
     assert counts == [50, 50, 50]
+
+
+
+def test_models_that_cannot_apply_are_reported_with_the_reason():
+    cfg = job_config(["constant_velocity", "semantic_lstm", "junction_exit", "pedestrian"], None)
+    data = _manoeuvring_data(20)
+    hist = data.features["history"]
+    rel, rel_h = to_obstacle_frame(hist["history_xy"], np.zeros((20, 20)), hist["history_xy"][:, -1],
+                                   hist["heading"], hist["history_valid"])
+    hist.update(history_rel_xy=rel, history_rel_heading=rel_h, history_speed=np.linalg.norm(rel, axis=-1) * 0)
+    res = evaluate_models(cfg, build_models(cfg), data)
+    assert "overall" in res["constant_velocity"]
+    assert "no map" in res["semantic_lstm"]["skipped"]
+    assert "'junction'" in res["junction_exit"]["skipped"]
+    assert "'pedestrian' features, which these rows do not carry" in res["pedestrian"]["skipped"]
