@@ -1,8 +1,10 @@
-"""Train and evaluate every model on real NGSIM areas through the service, as a user would: import the
-CommonRoad scenarios, upload over HTTP, run a job on the embedded worker, print the report tables.
+"""Train and evaluate every model on real areas (NGSIM; ETH/UCY for pedestrians) through the service, as
+a user would: import the scenarios, upload over HTTP, run a job on the embedded worker, print the
+report tables.
 
     .venv/bin/python bench/ngsim_models.py --area lanker2 [--config '{"models": {...}}'] [--out report.json]
     .venv/bin/python bench/ngsim_models.py --area us101 --then lanker2   # second job warm-starts from the first
+    .venv/bin/python bench/ngsim_models.py --area ethucy --models constant_velocity,kalman,pedestrian
 
 The held-out logs are whole overlap groups (scenarios that share vehicles), about a quarter of the area,
 so no vehicle of the evaluation appears in training. Figures go to docs/benchmarks.md with the machine.
@@ -27,7 +29,8 @@ from api.cli.report_tables import report_tables, to_markdown
 ROOT = Path(__file__).resolve().parents[1]
 # Both NGSIM sites lie in this box in Los Angeles.
 GEOFENCE = [[-118.40, 34.10], [-118.30, 34.10], [-118.30, 34.18], [-118.40, 34.18]]
-AREAS = {"lanker2": "USA_Lanker-2_*.xml.gz", "lanker1": "USA_Lanker-1_*.xml.gz", "us101": "USA_US101-*.xml.gz"}
+AREAS = {"lanker2": "USA_Lanker-2_*.xml.gz", "lanker1": "USA_Lanker-1_*.xml.gz", "us101": "USA_US101-*.xml.gz",
+         "ethucy": "*.txt"}  # ETH/UCY pedestrians: no map; one scene held out (--held-out-scene)
 
 
 def held_out(groups: list[list[str]], share: float = 0.25) -> list[str]:
@@ -40,6 +43,21 @@ def held_out(groups: list[list[str]], share: float = 0.25) -> list[str]:
             break
         out += g
     return out
+
+
+def run_pedestrian_area(c: FleetcastClient, data: Path, tmp: Path, body: dict, held: str) -> tuple[dict, str]:
+    from core.importers.eth_ucy import import_eth_ucy
+
+    scenes = import_eth_ucy(sorted((data.parent / "eth-ucy").glob(AREAS["ethucy"])), tmp / "ethucy")
+    c.ensure_area("ethucy", GEOFENCE, (34.14, -118.36), "ETH/UCY pedestrian scenes")
+    ids = {s.scene: c.upload_log("ethucy", s.log_path)["id"] for s in scenes}
+    c.wait_logs("ethucy", list(ids.values()), timeout_s=600)
+    job = c.start_job("ethucy", eval_log_ids=[ids[held]], **body)
+    print(f"ethucy: {len(ids) - 1} training scenes, held out {held}; job {job['id']}", flush=True)
+    job = c.follow_job(job["id"], timeout_s=6 * 3600, poll_s=5.0)
+    if job["state"] != "succeeded":
+        raise SystemExit(f"job failed: {json.dumps(job, indent=1)[:3000]}")
+    return c.report(job["bundle_id"]), job["bundle_id"]
 
 
 def run_area(c: FleetcastClient, area: str, data: Path, tmp: Path, body: dict) -> tuple[dict, str]:
@@ -73,6 +91,7 @@ def main() -> None:
     parser.add_argument("--config", default="{}", help="job config overrides (JSON)")
     parser.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/ngsim")
     parser.add_argument("--out", type=Path, help="write the report(s) as JSON here")
+    parser.add_argument("--held-out-scene", default="biwi_eth", help="ETH/UCY: the scene evaluated on")
     args = parser.parse_args()
     body = {"config": json.loads(args.config), "models": args.models.split(",") if args.models else None}
     with tempfile.TemporaryDirectory() as tmp_name:
@@ -87,7 +106,10 @@ def main() -> None:
             wait_ready(url, proc)
             c = FleetcastClient(url, (tmp / "home" / "admin-key.txt").read_text().strip())
             print(f"machine: {describe()}", flush=True)
-            first, bundle_id = run_area(c, args.area, args.data, tmp, body)
+            if args.area == "ethucy":
+                first, bundle_id = run_pedestrian_area(c, args.data, tmp, body, args.held_out_scene)
+            else:
+                first, bundle_id = run_area(c, args.area, args.data, tmp, body)
             reports = {args.area: first}
             if args.then:
                 warm = {**body, "warm_start_bundle_id": bundle_id}

@@ -59,7 +59,7 @@ def print_report(report: dict) -> None:
     for title, header, rows in report_tables(report):
         table = Table(title=title)
         for k, name in enumerate(header):
-            table.add_column(name, justify="left" if k == 0 else "right", no_wrap=k == 0)
+            table.add_column(name, justify="left" if k == 0 else "right", no_wrap=k == 0, overflow="fold")
         for row in rows:
             table.add_row(*row)
         console.print(table)
