@@ -110,7 +110,7 @@ def zero_shot_table(report: dict[str, Any]) -> Table | None:
 def report_tables(report: dict[str, Any]) -> list[Table]:
     metrics = report["metrics"]
     tables: list[Table | None] = [
-        table_one(metrics, "moving", "Table I — ADE/FDE (m), vehicles moving > 1 m in 3 s"),
+        table_one(metrics, "moving", "Table I — ADE/FDE (m), obstacles moving > 1 m in 3 s"),
         table_one(metrics, "overall", "Table I — ADE/FDE (m), all obstacles"),
         grouped_table(metrics, "by_behaviour", "Table II — per behaviour, 3 s ADE/FDE (m) and N"),
         grouped_table(metrics, "by_type", "Per obstacle type, 3 s ADE/FDE (m) and N"),
