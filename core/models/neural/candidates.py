@@ -14,8 +14,6 @@ candidates, mask) and returns probabilities.
 
 from __future__ import annotations
 
-import dataclasses
-import io
 from abc import abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -25,13 +23,12 @@ import torch
 from torch import nn
 
 from core.errors import ConfigError
-from core.models.base import ClassPrediction, OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
+from core.models.base import ClassPrediction, OutputKind, TrainingData, TrajectoryPrediction
 from core.models.inputs import HISTORY_CHANNELS, history_inputs
 from core.models.neural import onnx_export
+from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
-    Checkpointer,
-    Progress,
     TrainingConfig,
     fit,
     training_fields,
@@ -118,19 +115,13 @@ def candidate_nll(net: nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch
     return nll.mean(), int(nll.shape[0])
 
 
-class CandidateModel(PredictionModel):
+class CandidateModel(TorchModel):
     """A PredictionModel over candidate slots: fit on labelled rows, predict_classes for every row."""
 
     output = OutputKind.CLASS_PROBABILITIES
     label_column: ClassVar[str]  # the `scene` column of TrainingData.labels holding the class index
     default_slots: ClassVar[int]  # K before a fit records the data's K (the export needs a fixed K)
     input_builder: ClassVar[str]  # the numpy function (in the subclass's module) building `candidates`
-
-    def __init__(self, config: Any = None, params: dict[str, Any] | None = None) -> None:
-        super().__init__(config, params)
-        self.net = self.build_net()
-        self.progress: Progress | None = None
-        self.checkpoint: Checkpointer | None = None  # per-epoch state, so a retried task resumes
 
     @abstractmethod
     def candidate_inputs(self, features: dict[str, dict[str, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
@@ -176,7 +167,7 @@ class CandidateModel(PredictionModel):
         self.params["candidate_slots"] = int(mask.shape[1])
         self.net = self.build_net()
         ds = CandidateDataset(history[rows], candidates[rows], mask[rows], label[rows])
-        initial = self.params.pop("_warm_state", None)
+        initial = self.new_weights()
         result = fit(self.net, ds, data.groups()[rows], candidate_nll, training_fields(self.config), self.progress,
                      initial_state=initial, checkpoint=self.checkpoint)
         self.params["fit"] = result.report()
@@ -226,22 +217,6 @@ class CandidateModel(PredictionModel):
         return onnx_export.export_module(self.net, self.example(), ["history", "candidates", "mask"],
                                          ["probabilities"])
 
-    def artifacts(self) -> dict[str, bytes]:
-        buf = io.BytesIO()
-        torch.save(self.net.state_dict(), buf)
-        return {"state_dict.pt": buf.getvalue(), "model.onnx": self.export_onnx()}
-
-    def load_artifacts(self, files: dict[str, bytes]) -> None:
-        state = torch.load(io.BytesIO(files["state_dict.pt"]), map_location="cpu", weights_only=True)
-        self.net.load_state_dict(state)
-
-    def warm_start_from(self, other: PredictionModel) -> bool:
-        if type(other) is not type(self) or _arch(other.config) != _arch(self.config):
-            return False
-        self.params["_warm_state"] = {k: v.clone() for k, v in other.net.state_dict().items()}
-        return True
-
-
 def usable_rows(label: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """(N,) bool: a class label (>= 0) naming an available slot. The annotation keeps labels inside the
     mask; a row that is not (a label past K, or on a masked slot) would have an infinite loss, so it is
@@ -253,6 +228,3 @@ def usable_rows(label: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return hit
 
 
-def _arch(config: Any) -> dict[str, Any]:
-    names = {f.name for f in dataclasses.fields(TrainingConfig)}
-    return {k: v for k, v in dataclasses.asdict(config).items() if k not in names}

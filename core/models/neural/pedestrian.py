@@ -12,8 +12,6 @@ constant-velocity baseline rather than noise: the pedestrian data sets are small
 
 from __future__ import annotations
 
-import dataclasses
-import io
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -25,7 +23,7 @@ from torch import nn
 from core.errors import ConfigError
 from core.features.annotate import TYPE_CODES
 from core.features.pedestrian import NO_NEIGHBOUR
-from core.models.base import OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
+from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
 from core.models.inputs import (
     HISTORY_CHANNELS,
     POSITION_SCALE_M,
@@ -35,10 +33,9 @@ from core.models.inputs import (
     to_obstacle_points,
 )
 from core.models.neural import onnx_export
+from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
-    Checkpointer,
-    Progress,
     TrainingConfig,
     fit,
     training_fields,
@@ -179,20 +176,13 @@ class PedestrianDataset(BatchedDataset):
                 "valid": torch.from_numpy(self.valid[idx])}
 
 
-class PedestrianModel(PredictionModel):
+class PedestrianModel(TorchModel):
     """Predicts for pedestrian rows only; every other row's points are NaN (see applies_to)."""
 
     name = "pedestrian"
     consumes = ("history", "pedestrian")
     output = OutputKind.TRAJECTORY
     Config = PedestrianConfig
-
-    def __init__(self, config: Any = None, params: dict[str, Any] | None = None) -> None:
-        super().__init__(config, params)
-        self.net = self.build_net()
-        self.progress: Progress | None = None
-        self.checkpoint: Checkpointer | None = None  # per-epoch state, so a retried task resumes
-        self._files: dict[str, bytes] | None = None  # exported artifacts, kept so a re-save does not re-export
 
     def build_net(self) -> PedestrianNet:
         """Initial weights from the config's seed, so that the same config and data train to the same
@@ -218,11 +208,10 @@ class PedestrianModel(PredictionModel):
         if not usable.any():
             raise ConfigError("no pedestrian sample has a current position and a future", model=self.name)
         sub = data.take(np.flatnonzero(usable))
-        self._files = None
         self.params["history_steps"] = int(sub.features["history"]["history_valid"].shape[1])
         self.params["neighbours"], self.params["neighbour_history_steps"] = \
             (int(n) for n in sub.features["pedestrian"]["neighbour_valid"].shape[1:])
-        initial = self.params.pop("_warm_state", None)
+        initial = self.new_weights()
         self.net = self.build_net()  # a second fit starts afresh too, not from the first one's weights
         result = fit(self.net, PedestrianDataset(sub, self.config.steps), sub.groups(), self.loss,
                      training_fields(self.config), self.progress, initial_state=initial, checkpoint=self.checkpoint)
@@ -288,33 +277,6 @@ class PedestrianModel(PredictionModel):
     def export_onnx(self) -> bytes:
         return onnx_export.export_module(self.net, self.example_inputs(),
                                          ["history", "neighbours", "neighbour_mask"], ["trajectory"])
-
-    def artifacts(self) -> dict[str, bytes]:
-        if self._files is None:
-            buf = io.BytesIO()
-            torch.save(self.net.state_dict(), buf)
-            self._files = {"state_dict.pt": buf.getvalue(), "model.onnx": self.export_onnx()}
-        return self._files
-
-    def load_artifacts(self, files: dict[str, bytes]) -> None:
-        if "state_dict.pt" not in files:
-            raise ConfigError("model files lack state_dict.pt", model=self.name, files=sorted(files))
-        state = torch.load(io.BytesIO(files["state_dict.pt"]), map_location="cpu", weights_only=True)
-        self.net.load_state_dict(state)
-        self._files = dict(files)
-
-    def warm_start_from(self, other: PredictionModel) -> bool:
-        if type(other) is not type(self) or _arch(other.config) != _arch(self.config):
-            return False
-        self.params["_warm_state"] = {k: v.clone() for k, v in other.net.state_dict().items()}
-        return True
-
-
-def _arch(config: PedestrianConfig) -> dict[str, Any]:
-    """The config fields that shape the network (what a warm start must match)."""
-    names = {f.name for f in dataclasses.fields(TrainingConfig)}
-    return {k: v for k, v in dataclasses.asdict(config).items() if k not in names}
-
 
 def _is_pedestrian(features: dict[str, dict[str, np.ndarray]]) -> np.ndarray:
     return np.asarray(features["history"]["type"]) == PEDESTRIAN

@@ -3,8 +3,6 @@ fit through the one training loop, predict in the map frame, export state dict +
 
 from __future__ import annotations
 
-import dataclasses
-import io
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -12,7 +10,7 @@ import numpy as np
 import torch
 
 from core.errors import ConfigError
-from core.models.base import OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
+from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
 from core.models.inputs import (
     current_pose,
     gaussian_covariances,
@@ -23,10 +21,9 @@ from core.models.inputs import (
     to_obstacle_points,
 )
 from core.models.neural import onnx_export
+from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
-    Checkpointer,
-    Progress,
     TrainingConfig,
     fit,
     seed_everything,
@@ -98,19 +95,12 @@ class TrajectoryDataset(BatchedDataset):
         return batch
 
 
-class NeuralTrajectoryModel(PredictionModel):
+class NeuralTrajectoryModel(TorchModel):
     """Shared by the three trajectory networks; subclasses fix the map encoder and the output head."""
 
     output = OutputKind.TRAJECTORY
     uses_map: ClassVar[bool] = False
     uncertainty: ClassVar[bool] = False
-
-    def __init__(self, config: Any = None, params: dict[str, Any] | None = None) -> None:
-        super().__init__(config, params)
-        self.net = self.build_net()
-        self.progress: Progress | None = None
-        self.checkpoint: Checkpointer | None = None
-        self._files: dict[str, bytes] | None = None  # exported artifacts, kept so a re-save does not re-export
 
     def build_net(self) -> TrajectoryNet:
         c = self.config
@@ -138,9 +128,8 @@ class NeuralTrajectoryModel(PredictionModel):
         if not usable.any():
             raise ConfigError("no training sample has a current position and a future", model=self.name)
         sub = data.take(np.flatnonzero(usable))
-        self._files = None
         ds = TrajectoryDataset(sub, self.config.steps, self._rasters(sub))
-        initial = self.params.pop("_warm_state", None)
+        initial = self.new_weights()
         seed_everything(self.config.seed)
         self.net = self.build_net()  # seeded initialisation: the same config and data give the same weights
         result = fit(self.net, ds, sub.groups(), self.loss, training_fields(self.config), self.progress,
@@ -189,35 +178,12 @@ class NeuralTrajectoryModel(PredictionModel):
             cov = to_map_covariances(gaussian_covariances(out[..., 2:4], out[..., 4]), heading)
         return TrajectoryPrediction(points, self.config.step_s, cov)
 
+    def export_onnx(self) -> bytes:
+        return onnx_export.export_trajectory(self)
+
     @property
     def horizon_steps(self) -> int:
         return self.config.steps
-
-    def artifacts(self) -> dict[str, bytes]:
-        if self._files is None:
-            buf = io.BytesIO()
-            torch.save(self.net.state_dict(), buf)
-            self._files = {"state_dict.pt": buf.getvalue(), "model.onnx": onnx_export.export_trajectory(self)}
-        return self._files
-
-    def load_artifacts(self, files: dict[str, bytes]) -> None:
-        if "state_dict.pt" not in files:
-            raise ConfigError("model files lack state_dict.pt", model=self.name, files=sorted(files))
-        state = torch.load(io.BytesIO(files["state_dict.pt"]), map_location="cpu", weights_only=True)
-        self.net.load_state_dict(state)
-        self._files = dict(files)
-
-    def warm_start_from(self, other: PredictionModel) -> bool:
-        if type(other) is not type(self) or _arch(other.config) != _arch(self.config):
-            return False
-        self.params["_warm_state"] = {k: v.clone() for k, v in other.net.state_dict().items()}
-        return True
-
-
-def _arch(config: Any) -> dict[str, Any]:
-    names = {f.name for f in dataclasses.fields(TrainingConfig)}
-    return {k: v for k, v in dataclasses.asdict(config).items() if k not in names and k != "init_weights"}
-
 
 class LSTMModel(NeuralTrajectoryModel):
     name = "lstm"
