@@ -31,10 +31,6 @@ class SceneRasterSource:
         self._frames: OrderedDict[tuple[int, int], AgentsAtTime] = OrderedDict()
         self._cache_frames = cache_frames
 
-    @property
-    def output_px(self) -> int:
-        return self.config.output_px
-
     def frame(self, log_index: int, timestamp_ns: int) -> AgentsAtTime:
         key = (int(log_index), int(timestamp_ns))
         agents = self._frames.get(key)

@@ -245,9 +245,6 @@ class PedestrianModel(TorchModel):
             points[rows] = to_map_points(out[:, :steps], origin, heading)
         return TrajectoryPrediction(points, self.config.step_s)
 
-    @property
-    def horizon_steps(self) -> int:
-        return self.config.steps
 
     def example_inputs(self, batch: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         p = self.params

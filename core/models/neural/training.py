@@ -7,7 +7,6 @@ and the best-so-far weights.
 
 from __future__ import annotations
 
-import copy
 import io
 import math
 import os
@@ -318,7 +317,3 @@ def evaluate_loss(module: nn.Module, loader: DataLoader, loss_fn: LossFn, device
         total += float(loss) * n
         count += n
     return total / max(count, 1)
-
-
-def clone_module(module: nn.Module) -> nn.Module:
-    return copy.deepcopy(module)

@@ -181,9 +181,6 @@ class NeuralTrajectoryModel(TorchModel):
     def export_onnx(self) -> bytes:
         return onnx_export.export_trajectory(self)
 
-    @property
-    def horizon_steps(self) -> int:
-        return self.config.steps
 
 class LSTMModel(NeuralTrajectoryModel):
     name = "lstm"
