@@ -15,19 +15,7 @@ from core.models.class_heuristics import nearest_exit_by_heading
 from core.models.neural.candidates import usable_rows
 from core.models.neural.junction_exit import JunctionExitModel
 from core.models.neural.onnx_export import run_onnx
-
-TINY = {"epochs": 25, "batch_size": 64, "learning_rate": 5e-3, "hidden": 32, "embed": 16, "patience": 25,
-        "device": "cpu", "seed": 0}
-
-
-def history(n: int, h: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Straight motion along +x at a random speed, current pose at the origin."""
-    speed = rng.uniform(2.0, 12.0, n)
-    t = (np.arange(h) - (h - 1)) * 0.1
-    rel = np.stack([speed[:, None] * t, np.zeros((n, h))], axis=-1)
-    return {"history_xy": rel, "history_rel_xy": rel, "history_rel_heading": np.zeros((n, h)),
-            "history_speed": np.repeat(speed[:, None], h, 1), "history_valid": np.ones((n, h), bool),
-            "heading": np.zeros(n), "velocity": np.stack([speed, np.zeros(n)], 1)}
+from tests.core.models.candidate_data import TINY, straight_history
 
 
 def junction_data(n: int, seed: int, logs: int = 5, no_exit_share: float = 0.05) -> TrainingData:
@@ -41,7 +29,7 @@ def junction_data(n: int, seed: int, logs: int = 5, no_exit_share: float = 0.05)
     points = np.stack([dist * np.cos(bearing), dist * np.sin(bearing), dist, heading], -1) * mask[..., None]
     label = np.argmin(np.where(mask, np.abs(heading), np.inf), axis=1).astype(np.int8)
     label[~mask.any(1)] = Special.NOT_APPLICABLE
-    features = {"history": history(n, 20, rng),
+    features = {"history": straight_history(n, 20, rng, 12.0),
                 "junction": {"exit_points": points.astype(np.float32), "exit_mask": mask}}
     return TrainingData(features, np.zeros((n, 30, 2)), np.ones((n, 30), bool), 0.1,
                         log_index=np.arange(n) % logs, labels={"exit_label": label})

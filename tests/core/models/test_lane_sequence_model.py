@@ -14,21 +14,9 @@ from core.models.base import OutputKind, TrainingData
 from core.models.class_heuristics import smallest_offset_sequence
 from core.models.neural.lane_sequence import LaneSequenceModel, lane_sequence_inputs
 from core.models.neural.onnx_export import run_onnx
+from tests.core.models.candidate_data import TINY, straight_history
 
 K, P = 6, 10
-TINY = {"epochs": 25, "batch_size": 64, "learning_rate": 5e-3, "hidden": 32, "embed": 16, "patience": 25,
-        "device": "cpu", "seed": 0}
-
-
-def history(n: int, h: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    speed = rng.uniform(2.0, 15.0, n)
-    t = (np.arange(h) - (h - 1)) * 0.1
-    rel = np.stack([speed[:, None] * t, np.zeros((n, h))], axis=-1)
-    return {"history_xy": rel, "history_rel_xy": rel, "history_rel_heading": np.zeros((n, h)),
-            "history_speed": np.repeat(speed[:, None], h, 1), "history_valid": np.ones((n, h), bool),
-            "heading": np.zeros(n)}
-
-
 def lane_data(n: int, seed: int, logs: int = 5, history_steps: int = 20, no_lane_share: float = 0.05) -> TrainingData:
     """Straight parallel candidates at random lateral offsets; points valid up to a random length."""
     rng = np.random.default_rng(seed)
@@ -46,7 +34,7 @@ def lane_data(n: int, seed: int, logs: int = 5, history_steps: int = 20, no_lane
                 "lane_seq_mask": mask}
     label = np.argmin(np.where(mask, np.abs(lateral), np.inf), axis=1).astype(np.int8)
     label[~mask.any(1)] = Special.NO_LANE
-    return TrainingData({"history": history(n, history_steps, rng), "lane_sequence": features},
+    return TrainingData({"history": straight_history(n, history_steps, rng, 15.0), "lane_sequence": features},
                         np.zeros((n, 30, 2)), np.ones((n, 30), bool), 0.1, log_index=np.arange(n) % logs,
                         labels={"lane_sequence_label": label})
 
