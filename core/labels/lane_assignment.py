@@ -30,10 +30,16 @@ class Assignment:
 
 
 def assign_lanes(batch: TrackBatch, geom: LaneGeometry, config: LabelConfig) -> Assignment:
-    m = geom.match(batch.x, batch.y, batch.heading, config.lane_search_radius_m,
+    return assign_points(geom, batch.x, batch.y, batch.heading, batch.pedestrian, config)
+
+
+def assign_points(geom: LaneGeometry, x: np.ndarray, y: np.ndarray, heading: np.ndarray, pedestrian: np.ndarray,
+                  config: LabelConfig) -> Assignment:
+    """The assignment of any set of poses: the samples of a log, or the obstacles of one onboard frame."""
+    m = geom.match(x, y, heading, config.lane_search_radius_m,
                    config.lane_max_heading_diff_rad, config.lane_matches, config.lane_valid_margin_m)
-    m.valid &= ~batch.pedestrian[:, None]
-    n = len(batch)
+    m.valid &= ~np.asarray(pedestrian, bool)[:, None]
+    n = len(x)
     col = np.argmax(m.valid, axis=1)  # the first valid match in rank order
     rows = np.arange(n)
     has = m.valid[rows, col]
