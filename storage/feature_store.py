@@ -19,6 +19,7 @@ from sqlalchemy.exc import IntegrityError
 
 from core.errors import FleetcastError
 from core.features.table import FeatureTable
+from core.labels.table import LabelTable
 from storage.blobs import BlobStore
 from storage.db import session_scope
 from storage.models import FeatureShard
@@ -63,6 +64,10 @@ class FeatureStore:
 
     def get(self, subkey: str, log_sha256: str, config_hash: str) -> FeatureTable:
         return FeatureTable.from_bytes(self.blobs.get_bytes(self.key(subkey, log_sha256, config_hash)))
+
+    def get_labels(self, subkey: str, log_sha256: str, config_hash: str) -> LabelTable:
+        """A label table with its side table (lane ids, lane sequences) that its index columns refer to."""
+        return LabelTable.from_bytes(self.blobs.get_bytes(self.key(subkey, log_sha256, config_hash)))
 
     def shards(self, subkey: str, config_hash: str, road_test_id: str | None = None) -> list[FeatureShard]:
         with session_scope() as s:

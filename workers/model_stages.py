@@ -7,12 +7,13 @@ import json
 from typing import Any
 
 from core import __version__ as code_version
+from core.labels.lane_geometry import lane_geometry
 from core.models.base import PredictionModel
-from core.pipeline import steps
+from core.pipeline import indirect, steps
 from core.pipeline.config import config_hash
 from storage.blobs import BlobStore
 from workers.model_store import load_models, save_models
-from workers.stages import StageContext
+from workers.stages import StageContext, area_map
 from workers.training_data import job_rows
 from workers.warm_start import source_models
 
@@ -68,19 +69,37 @@ def stage_tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         return prefix, {"reused": True}
     models, extra = load_models(ctx.blobs, models_key(ctx, "train"))
     data = job_rows(ctx, ctx.train_logs, training=False)
-    tuning = steps.tune_models(ctx.cfg, models, data, ctx.progress)
+    tuning = steps.tune_models(ctx.cfg, models, data, _half(ctx.progress, 0))
+    amap = area_map(ctx)
+    if amap is None:
+        tuning["trajectory_cost"] = {"skipped": "the area has no map: trajectories are generated along its lanes"}
+    else:
+        tuning["trajectory_cost"] = indirect.tune_cost_weights(ctx.cfg, models, data, lane_geometry(amap.index),
+                                                               _half(ctx.progress, 1))
     save_models(ctx.blobs, prefix, models, {**extra, "tuning": tuning})
-    return prefix, {"windows": int(len(data)), "models_tuned": len(tuning)}
+    cost = tuning["trajectory_cost"]
+    return prefix, {"windows": int(len(data)), "models_tuned": len(tuning),
+                    "cost_datums": (cost.get("datums") or {}).get("used", 0)}
+
+
+def _half(progress, index: int):  # noqa: ANN001, ANN202 - the stage's progress callback
+    """The first or second half of a stage's progress bar."""
+    return lambda f, counters: progress(0.5 * (index + f), counters)
 
 
 def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     key = eval_key(ctx)
     if ctx.blobs.exists(key):
         return key, {"reused": True}
-    models, _ = load_models(ctx.blobs, models_key(ctx, "tune"))
+    models, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
     source = source_models(ctx)
     data = job_rows(ctx, ctx.eval_logs, training=False, models={**models, **(source or {})})
-    metrics = steps.evaluate_models(ctx.cfg, models, data, ctx.progress)
+    metrics = steps.evaluate_models(ctx.cfg, models, data, _half(ctx.progress, 0))
+    cost = tuned.get("tuning", {}).get("trajectory_cost", {})
+    amap = area_map(ctx)
+    if amap is not None and "weights" in cost:
+        metrics.update(indirect.evaluate_generation(ctx.cfg, models, data, lane_geometry(amap.index),
+                                                    indirect.weights_from_tuning(cost), _half(ctx.progress, 1)))
     doc: dict[str, Any] = {"metrics": metrics, "windows": int(len(data))}
     if source:
         # The source area's bundle, unchanged, on this area's held-out rows: what adaptation gains.

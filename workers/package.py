@@ -14,6 +14,7 @@ from core import __version__ as code_version
 from core.bundles.archive import canonical_json, sha256_file, write_bundle
 from core.errors import BundleError
 from core.labels import label_statistics
+from core.trajectory.cost import APOLLO_DEFAULT
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle
@@ -72,6 +73,18 @@ def _metrics_summary(report: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _trajectory_cost(ctx: StageContext, tuned: dict[str, Any]) -> dict[str, Any]:
+    """The cost weights vehicles rank generated trajectories with: the area's tuned θ where the tune
+    stage learned one, else Apollo's defaults, saying which (docs/bundle-format.md)."""
+    generation = ctx.cfg.as_dict()["generation"]
+    if "weights" in tuned:
+        return {"source": "tuned", "weights": tuned["weights"], "theta": tuned["theta"],
+                "temperature": tuned["temperature"], "identifiable": tuned["identifiable"],
+                "datums": tuned["datums"]["used"], "generation": generation}
+    return {"source": "default", "weights": APOLLO_DEFAULT.as_dict(), "reason": tuned.get("skipped", "not tuned"),
+            "generation": generation}
+
+
 def _discard(ctx: StageContext, *keys: str) -> None:
     """Remove artifacts of a bundle that was never published, so nothing is left orphaned."""
     for key in keys:
@@ -83,7 +96,8 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         existing = repo.bundle_for_job(s, ctx.job_id)
         if existing is not None:
             return existing.archive_key, {"bundle_id": existing.id, "version": existing.version, "reused": True}
-    models, _ = load_models(ctx.blobs, models_key(ctx, "tune"))
+    models, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
+    trajectory_cost = _trajectory_cost(ctx, tuned.get("tuning", {}).get("trajectory_cost", {}))
     for _attempt in range(5):
         with session_scope() as s:
             version = repo.next_bundle_version(s, ctx.area_id)
@@ -107,7 +121,8 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                 "job_id": ctx.job_id,
                 "training_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.train_logs],
                 "eval_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.eval_logs],
-                "models": entries, "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
+                "models": entries, "trajectory_cost": trajectory_cost,
+                "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
             }
             archive = Path(tmp) / "bundle.tar"
             manifest = write_bundle(archive, manifest, files, report)

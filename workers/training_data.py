@@ -33,7 +33,7 @@ def job_rows(ctx: StageContext, logs: list[LogRef], training: bool,
         hashes = [_hash_scene(ctx, log, amap) for log in logs]
         for sub in ("junction", "lane_sequence"):
             extra[sub] = [fs.get(sub, log.sha256, h) for log, h in zip(logs, hashes, strict=True)]
-        scenes = [fs.get("scene", log.sha256, h) for log, h in zip(logs, hashes, strict=True)]
+        scenes = [fs.get_labels("scene", log.sha256, h) for log, h in zip(logs, hashes, strict=True)]
     data, _ = steps.windows_for(hist, labels, ctx.cfg, extra=extra, scenes=scenes, training=training)
     if amap is not None and any("semantic_map" in m.consumes for m in (models or {}).values()):
         data.rasters = _raster_source(ctx, logs, amap)

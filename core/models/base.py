@@ -59,6 +59,9 @@ class TrainingData:
     log_index: np.ndarray | None = None
     rasters: Any = None
     labels: dict[str, np.ndarray] | None = None
+    # Per log, its label side table's lane sequences (lane codes), which `lane_sequence_candidates`
+    # ids index: the generator turns a row's candidates back into paths with them.
+    sequences: list[list[list[int]]] | None = None
 
     def __len__(self) -> int:
         return len(self.future_xy)
@@ -69,7 +72,7 @@ class TrainingData:
             self.future_xy[rows], self.future_valid[rows], self.step_s,
             None if self.keys is None else {k: v[rows] for k, v in self.keys.items()},
             None if self.log_index is None else self.log_index[rows], self.rasters,
-            None if self.labels is None else {k: v[rows] for k, v in self.labels.items()})
+            None if self.labels is None else {k: v[rows] for k, v in self.labels.items()}, self.sequences)
 
     def groups(self) -> np.ndarray:
         return self.log_index if self.log_index is not None else np.zeros(len(self), np.int64)

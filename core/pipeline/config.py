@@ -16,6 +16,8 @@ from core.features.pedestrian import PedestrianNeighbourhoodConfig
 from core.labels.config import LabelConfig
 from core.models.registry import DEFAULT_MODELS, model_class
 from core.pipeline.checks import number, numbers
+from core.trajectory.config import GenerationConfig
+from core.tuning.config import AutoTuneConfig
 
 STAGES = ("validate", "annotate", "extract", "train", "tune", "evaluate", "package")
 
@@ -61,6 +63,8 @@ class JobConfig:
     labels: LabelConfig = field(default_factory=LabelConfig)
     pedestrian: PedestrianNeighbourhoodConfig = field(default_factory=PedestrianNeighbourhoodConfig)
     training: TrainingWindowsConfig = field(default_factory=TrainingWindowsConfig)
+    generation: GenerationConfig = field(default_factory=GenerationConfig)
+    autotune: AutoTuneConfig = field(default_factory=AutoTuneConfig)
     models: tuple[str, ...] = DEFAULT_MODELS
     model_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -83,11 +87,12 @@ def _build(cls: type, section: str, overrides: dict[str, Any]) -> Any:
 
 def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> JobConfig:
     """Defaults plus overrides: {"annotate": {...}, "history": {...}, "evaluation": {...}, "tune": {...},
+    "generation": {...}, "autotune": {...},
     "models": {"kalman": {...}}}. Unknown sections or keys are errors, not silently ignored."""
     overrides = dict(overrides or {})
     sections = {"annotate": AnnotateConfig, "history": HistoryConfig, "evaluation": EvaluationConfig,
                 "tune": TuneConfig, "labels": LabelConfig, "pedestrian": PedestrianNeighbourhoodConfig,
-                "training": TrainingWindowsConfig}
+                "training": TrainingWindowsConfig, "generation": GenerationConfig, "autotune": AutoTuneConfig}
     unknown = set(overrides) - set(sections) - {"models"}
     if unknown:
         raise ConfigError(f"unknown config section(s) {sorted(unknown)}; known: {sorted([*sections, 'models'])}")
@@ -104,7 +109,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
         model_step = getattr(model.config, "step_s", step_s)
         if model_step != step_s:
             raise ConfigError(f"models.{name}.step_s ({model_step}) must equal annotate.step_s ({step_s})")
-    for section in ("history", "evaluation", "labels", "pedestrian"):
+    for section in ("history", "evaluation", "labels", "pedestrian", "generation"):
         if built[section].step_s != step_s:
             raise ConfigError(f"{section}.step_s ({built[section].step_s}) must equal annotate.step_s ({step_s})")
     horizon = built["annotate"].horizon_s
@@ -118,7 +123,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
 
 def config_from_dict(doc: dict[str, Any]) -> JobConfig:
     sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune", "labels", "pedestrian",
-                                           "training") if k in doc}
+                                           "training", "generation", "autotune") if k in doc}
     return job_config(list(doc["models"]), {**sections, "models": doc.get("model_overrides", {})})
 
 

@@ -68,12 +68,18 @@ def windows_for(
             "timestamp_ns": np.concatenate(keys_ts)}
     data = TrainingData(features, np.concatenate(fut).astype(np.float64), np.concatenate(val), cfg.annotate.step_s,
                         keys=keys, log_index=np.concatenate(log_index),
-                        labels={k: np.concatenate(v) for k, v in scene_cols.items()} if scenes is not None else None)
+                        labels={k: np.concatenate(v) for k, v in scene_cols.items()} if scenes is not None else None,
+                        sequences=_side_sequences(scenes))
     if training and len(data) > cfg.training.max_samples:
         rng = np.random.default_rng(cfg.training.seed)
         data = data.take(np.sort(rng.choice(len(data), cfg.training.max_samples, replace=False)))
         keys = data.keys
     return data, keys
+
+
+def _side_sequences(scenes: list[FeatureTable] | None) -> list[list[list[int]]] | None:
+    sides = [getattr(t, "side", None) for t in scenes or []]
+    return [side.sequences for side in sides] if sides and all(side is not None for side in sides) else None
 
 
 def build_models(cfg: JobConfig) -> dict[str, PredictionModel]:

@@ -29,9 +29,7 @@ from core.trajectory.profiles import times
 class PlantedConfig:
     drivers: int = 400
     style_noise: float = 0.1  # σ of log θ_i - log θ*: how much drivers differ from the area's style
-    # On every observed future position. At 2 Hz differences, 1 cm already costs the truth of a
-    # curve-averse θ* its first rank in a fifth of the data (docs/trajectory-generation.md).
-    perception_noise_m: float = 0.005
+    perception_noise_m: float = 0.03  # on every observed future position, as core.sim's perception
     ego_share: float = 0.5
     speed_mps: tuple[float, float] = (3.0, 14.0)
     accel_mps2: tuple[float, float] = (-1.0, 1.0)
@@ -52,8 +50,9 @@ def planted_geometry() -> LaneGeometry:
 
 
 def planted_drivers(theta_star: CostWeights, seed: int, config: PlantedConfig = PlantedConfig(),
-                    gen: GenerationConfig = GenerationConfig(),
+                    gen: GenerationConfig | None = None,
                     geom: LaneGeometry | None = None) -> list[PlantedDatum]:
+    gen = gen if gen is not None else GenerationConfig()
     geom = geom if geom is not None else planted_geometry()
     rng = np.random.default_rng(seed)
     label_cfg = LabelConfig()

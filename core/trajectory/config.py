@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from core.errors import ConfigError
 from core.pipeline.checks import number, numbers
 
 
@@ -17,9 +18,11 @@ class GenerationConfig:
     # 4 s end time for the slow changes of speed the 3 s grid misses.
     end_times_s: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0)
     mean_accels_mps2: tuple[float, ...] = (-3.0, -1.5, -0.5, 0.0, 0.5, 1.5)
-    # Lateral grid: quintic l(t) from the current offset and lateral speed to the path's centre line,
-    # settled (zero speed and acceleration) at each of these times.
+    # Lateral grid: quintic l(s) from the current offset and heading to the path's centre line, settled
+    # within the road the obstacle covers at its current speed in each of these times; plus, with
+    # lateral_hold, one profile that keeps the current offset.
     lateral_times_s: tuple[float, ...] = (2.0, 4.0)
+    lateral_hold: bool = True
     # Physical limits; a profile outside them is infeasible (probability 0). At least one profile per
     # path is kept: the one that breaks them least (see core.trajectory.profiles).
     max_speed_mps: float = 40.0
@@ -46,6 +49,8 @@ class GenerationConfig:
         number(s, "max_accel_mps2", self.max_accel_mps2, 0.0, 30.0, open_lo=True)
         number(s, "max_decel_mps2", self.max_decel_mps2, 0.0, 30.0, open_lo=True)
         number(s, "max_jerk_mps3", self.max_jerk_mps3, 0.0, 500.0, open_lo=True)
+        if not isinstance(self.lateral_hold, bool):
+            raise ConfigError(f"{s}.lateral_hold must be true or false", section=s, key="lateral_hold")
         number(s, "path_extension_m", self.path_extension_m, 0.0, 5000.0)
         number(s, "top_k", self.top_k, 1, 1000, integer=True)
         number(s, "cost_horizon_s", self.cost_horizon_s, 1.0, self.horizon_s)
@@ -60,4 +65,4 @@ class GenerationConfig:
 
     @property
     def profiles_per_path(self) -> int:
-        return len(self.end_times_s) * len(self.mean_accels_mps2) * len(self.lateral_times_s)
+        return len(self.end_times_s) * len(self.mean_accels_mps2) * (len(self.lateral_times_s) + self.lateral_hold)

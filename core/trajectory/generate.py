@@ -14,6 +14,9 @@ from core.trajectory.profiles import lateral, longitudinal
 from core.trajectory.reference import ReferencePath
 
 
+HOLD_MAX_OFFSET_M = 1.0  # beyond this from a path's centre line the obstacle is not in its lane
+
+
 @dataclass(frozen=True, slots=True)
 class ObstacleState:
     x: float
@@ -65,19 +68,24 @@ def candidates(state: ObstacleState, intentions: list[Intention], cfg: Generatio
     proj = [p.path.project(state.x, state.y) for p in intentions]
     s0 = np.array([p[0] for p in proj])
     l0 = np.array([p[1] for p in proj])
-    dl0 = state.speed_mps * np.sin(wrap(state.heading - np.array([p[2] for p in proj])))
-    lat = lateral(l0, dl0, cfg)  # (P, K, T + 1)
+    slope = np.tan(np.clip(wrap(state.heading - np.array([p[2] for p in proj])), -1.0, 1.0))
+    lat = lateral(l0, slope, lon.s, state.speed_mps, cfg)  # (P, L, K, T + 1)
     refs, heads = zip(*(it.path.at(s0[i] + lon.s) for i, it in enumerate(intentions)), strict=True)
     ref, head = np.stack(refs), np.stack(heads)  # (P, L, T + 1, 2), (P, L, T + 1)
     normal = np.stack([-np.sin(head), np.cos(head)], axis=-1)
-    xy = ref[:, :, None] + lat[:, None, :, :, None] * normal[:, :, None]  # (P, L, K, T + 1, 2)
+    xy = ref[:, :, None] + lat[..., None] * normal[:, :, None]  # (P, L, K, T + 1, 2)
     n_p, n_l, n_k = xy.shape[:3]
     xy = xy.reshape(n_p * n_l * n_k, -1, 2)
     intention = np.repeat(np.arange(n_p), n_l * n_k)
-    feasible = np.broadcast_to(lon.feasible[None, :, None], (n_p, n_l, n_k)).ravel()
+    feasible = np.broadcast_to(lon.feasible[None, :, None], (n_p, n_l, n_k)).copy()
+    if cfg.lateral_hold:
+        # Holding an offset is staying within the path's lane, not a lane change left unfinished: the
+        # hold profile of a path the obstacle is not on (a neighbour lane's) is no candidate.
+        feasible[np.abs(l0) > HOLD_MAX_OFFSET_M, :, -1] = False
+    feasible = feasible.ravel()
     prior = np.array([it.prior for it in intentions], dtype=np.float64)[intention]
     costed = xy[:, : cfg.cost_steps + 1]
-    return CandidateSet(xy, intention, prior, feasible.copy(), sub_costs(costed, cfg.step_s, ego_plan),
+    return CandidateSet(xy, intention, prior, feasible, sub_costs(costed, cfg.step_s, ego_plan),
                         [it.name for it in intentions])
 
 

@@ -2,9 +2,10 @@
 
 Longitudinal: quartic s(t) from (0, v0, a0) to speed v_T with zero acceleration at the end time T,
 then v_T held (quartic, because the end position is free). A profile whose speed would turn negative
-stops and stays stopped: a car brakes to a standstill, it does not reverse. Lateral: quintic l(t) from
-(l0, dl0, 0) to the centre line (0, 0, 0) at T_lat, then 0. All profiles of an obstacle come out of
-one array expression; the grid is GenerationConfig's.
+stops and stays stopped: a car brakes to a standstill, it does not reverse. Lateral: quintic l(s) from
+(l0, slope, 0) to the centre line (0, 0, 0) over a settle distance, as a function of the distance
+travelled (see `lateral`). All profiles of an obstacle come out of one array expression; the grid is
+GenerationConfig's.
 """
 
 from __future__ import annotations
@@ -70,20 +71,34 @@ def longitudinal(v0: float, a0: float, cfg: GenerationConfig, max_speed_mps: flo
     return Longitudinal(s, end_t, v_end, feasible)
 
 
-def lateral(l0: np.ndarray, dl0: np.ndarray, cfg: GenerationConfig) -> np.ndarray:
-    """(P, K, T + 1) offsets for P paths (current offsets l0, lateral speeds dl0) and K settle times."""
-    big_t = np.asarray(cfg.lateral_times_s, float)
-    # l = l0 + dl0 t + c3 t^3 + c4 t^4 + c5 t^5 with l(T) = l'(T) = l''(T) = 0 (and l''(0) = 0).
-    m = np.stack([
-        np.stack([big_t**3, big_t**4, big_t**5], -1),
-        np.stack([3 * big_t**2, 4 * big_t**3, 5 * big_t**4], -1),
-        np.stack([6 * big_t, 12 * big_t**2, 20 * big_t**3], -1),
-    ], axis=1)  # (K, 3, 3)
-    l0, dl0 = np.asarray(l0, float)[:, None], np.asarray(dl0, float)[:, None]
-    rhs = np.stack([-(l0 + dl0 * big_t), -np.broadcast_to(dl0, (len(l0), len(big_t))),
-                    np.zeros((len(l0), len(big_t)))], axis=-1)  # (P, K, 3)
-    coef = np.einsum("kij,pkj->pki", np.linalg.inv(m), rhs)
-    t = times(cfg)[None, None, :]
-    tc = np.minimum(t, big_t[None, :, None])
-    out = l0[:, :, None] + dl0[:, :, None] * tc + sum(coef[..., i, None] * tc ** (i + 3) for i in range(3))
-    return np.where(t <= big_t[None, :, None], out, 0.0)
+# Settle distances are v0 * T_lat, but at least this speed times T_lat: a slow car still needs some
+# road to move across, and a stopped one does not move across at all (s stays 0).
+_MIN_SETTLE_SPEED_MPS = 2.0
+# l(u) = l0 + m0 u + c3 u^3 + c4 u^4 + c5 u^5 on u = s / D in [0, 1] with l(1) = l'(1) = l''(1) = 0 and
+# l''(0) = 0; the same 3 x 3 system for every settle distance once s is normalised.
+_SETTLE = np.linalg.inv(np.array([[1.0, 1.0, 1.0], [3.0, 4.0, 5.0], [6.0, 12.0, 20.0]]))
+
+
+def lateral(l0: np.ndarray, slope0: np.ndarray, s: np.ndarray, v0: float, cfg: GenerationConfig) -> np.ndarray:
+    """(P, L, K, T + 1) lateral offsets for P paths (current offsets l0, dl/ds slopes slope0), along
+    the L longitudinal profiles `s` (L, T + 1), for K lateral profiles: settle on the centre line
+    within v0 * T_lat of road for each of cfg.lateral_times_s, plus, with cfg.lateral_hold, keep the
+    current offset (drivers off the centre line of a mapped lane mostly stay there).
+
+    Lateral motion is a function of the distance travelled, not of time, so a car that stops stops
+    moving across too."""
+    l0 = np.asarray(l0, float)
+    m_slope = np.clip(np.asarray(slope0, float), -1.0, 1.0)
+    dist = max(v0, _MIN_SETTLE_SPEED_MPS) * np.asarray(cfg.lateral_times_s, float)  # (K,)
+    m0 = m_slope[:, None] * dist[None, :]  # (P, K) the slope in u units
+    rhs = np.stack([-(l0[:, None] + m0), -m0, np.zeros_like(m0)], axis=-1)  # (P, K, 3)
+    coef = rhs @ _SETTLE.T  # (P, K, 3)
+    u = np.minimum(s[None, :, :] / dist[:, None, None], 1.0)  # (K, L, T + 1)
+    u = u.transpose(1, 0, 2)[None]  # (1, L, K, T + 1)
+    c = coef[:, None, :, :, None]  # (P, 1, K, 3, 1)
+    out = l0[:, None, None, None] + m0[:, None, :, None] * u + c[..., 0, :] * u**3 + c[..., 1, :] * u**4 \
+        + c[..., 2, :] * u**5
+    if cfg.lateral_hold:
+        hold = np.broadcast_to(l0[:, None, None, None], (len(l0), s.shape[0], 1, s.shape[1]))
+        out = np.concatenate([out, hold], axis=2)
+    return out

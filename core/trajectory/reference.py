@@ -15,6 +15,9 @@ from core.labels.lane_geometry import LaneGeometry
 from core.maps.geometry import cumulative_arclength, drop_repeated_points
 
 
+BACK_EXTENSION_M = 30.0
+
+
 @dataclass(slots=True)
 class ReferencePath:
     points: np.ndarray  # (N, 2)
@@ -33,18 +36,25 @@ class ReferencePath:
         return xy, np.interp(q, self.s, self.heading)
 
     def project(self, x: float, y: float) -> tuple[float, float, float]:
-        """(s, lateral offset left positive, path heading) of the point's nearest point on the path."""
+        """(s, lateral offset left positive, path heading) of the point in the path's Frenet frame.
+
+        The nearest segment gives a first s; a few Newton steps then make the offset perpendicular to the
+        interpolated heading `at` uses, so that ref(s) + l * normal(s) is the point again. On the
+        segment's own heading instead, a lane-change candidate 3.5 m to the side would start metres
+        away from the obstacle wherever the path bends at a vertex."""
         a, b = self.points[:-1], self.points[1:]
         ab = b - a
         p = np.array([x, y])
         seg2 = np.einsum("ij,ij->i", ab, ab)
         t = np.clip(np.einsum("ij,ij->i", p - a, ab) / seg2, 0.0, 1.0)
         q = a + t[:, None] * ab
-        d = np.hypot(p[0] - q[:, 0], p[1] - q[:, 1])
-        i = int(np.argmin(d))
-        h = float(np.arctan2(ab[i, 1], ab[i, 0]))
-        lateral = np.cos(h) * (y - q[i, 1]) - np.sin(h) * (x - q[i, 0])
-        return float(self.s[i] + t[i] * np.sqrt(seg2[i])), float(lateral), h
+        i = int(np.argmin(np.hypot(p[0] - q[:, 0], p[1] - q[:, 1])))
+        s = float(self.s[i] + t[i] * np.sqrt(seg2[i]))
+        for _ in range(3):
+            ref, h = self.at(np.array(s))
+            s = float(np.clip(s + np.dot(p - ref, [np.cos(h), np.sin(h)]), 0.0, self.s[-1]))
+        ref, h = self.at(np.array(s))
+        return s, float(np.dot(p - ref, [-np.sin(h), np.cos(h)])), float(h)
 
 
 def polyline_reference(points: np.ndarray, extension_m: float, route: tuple[int, ...] = ()) -> ReferencePath:
@@ -54,6 +64,11 @@ def polyline_reference(points: np.ndarray, extension_m: float, route: tuple[int,
     d_last = pts[-1] - pts[-2]
     if extension_m > 0:
         pts = np.vstack([pts, pts[-1] + d_last / np.linalg.norm(d_last) * extension_m])
+        # And a little behind the start: a candidate route may begin just ahead of the obstacle (a
+        # neighbour lane that starts there, a successor of overlapping lanes), and a projection clamped
+        # to the start would put the candidate's first point beside the obstacle instead of on it.
+        d_first = pts[1] - pts[0]
+        pts = np.vstack([pts[0] - d_first / np.linalg.norm(d_first) * BACK_EXTENSION_M, pts])
     d = np.diff(pts, axis=0)
     seg_heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
     return ReferencePath(pts, cumulative_arclength(pts), np.append(seg_heading, seg_heading[-1]), route)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from core.pipeline.checks import number
+from core.errors import ConfigError
+from core.pipeline.checks import number, numbers
 
 
 @dataclass(frozen=True, slots=True)
@@ -13,7 +14,23 @@ class AutoTuneConfig:
     # A candidate this close to the truth (mean distance over the cost horizon) is the truth, not a
     # negative: the hinge must not push apart trajectories nobody could tell apart.
     min_negative_distance_m: float = 0.5
-    margin: float = 0.1  # δ in cost units: small, so only near-competitors of the truth shape θ
+    # "nearest_candidate": the truth enters the hinge as the candidate closest to it; "observed": as
+    # observed. Observed positions carry perception noise (3 cm reads as ~0.5 m/s^2 at 2 Hz) and shapes
+    # no profile of the grid has, so observed truths look rougher than every smooth candidate and the
+    # tuner learns to ignore acceleration; the nearest candidate is the truth as the generator can
+    # express it, and making it the cheapest is what puts the best trajectory next to the truth.
+    truth: str = "nearest_candidate"
+    max_positive_distance_m: float = 2.0
+    # "same_intention": negatives follow the positive's path; "all": any path. The cost ranks profiles
+    # along an intention and the intention model ranks intentions (the posterior multiplies both);
+    # with negatives on other paths θ learns to tell lanes apart by lateral acceleration, which is the
+    # prior's job, and overweights the centripetal term.
+    negatives_from: str = "same_intention"  # a truth no candidate comes this close to is not expressible
+    # δ candidates, in cost units. Each gives a θ; the one whose winners land nearest the truth on the
+    # validation logs is kept. The hinge's optimum moves with δ and no one δ suits every area: on
+    # planted data δ = 0.1 recovers θ* (cosine 0.99) where δ = 5 does not (0.86); on NGSIM Lankershim
+    # δ = 20 gives 3 s ADE 0.659 m where δ = 0.1 gives 0.716 m (docs/trajectory-generation.md).
+    margins: tuple[float, ...] = (0.1, 1.0, 10.0)
     steps: int = 400
     learning_rate: float = 0.05
     max_datums: int = 5000
@@ -28,7 +45,14 @@ class AutoTuneConfig:
         s = "autotune"
         number(s, "negatives", self.negatives, 1, 10_000, integer=True)
         number(s, "min_negative_distance_m", self.min_negative_distance_m, 0.0, 100.0)
-        number(s, "margin", self.margin, 0.0, 1e6)
+        numbers(s, "margins", self.margins, 0.0, 1e6)
+        if self.truth not in ("nearest_candidate", "observed"):
+            raise ConfigError(f"autotune.truth must be 'nearest_candidate' or 'observed', not {self.truth!r}",
+                              section=s, key="truth")
+        if self.negatives_from not in ("same_intention", "all"):
+            raise ConfigError(f"autotune.negatives_from must be 'same_intention' or 'all', not {self.negatives_from!r}",
+                              section=s, key="negatives_from")
+        number(s, "max_positive_distance_m", self.max_positive_distance_m, 0.0, 100.0, open_lo=True)
         number(s, "steps", self.steps, 1, 1_000_000, integer=True)
         number(s, "learning_rate", self.learning_rate, 0.0, 10.0, open_lo=True)
         number(s, "max_datums", self.max_datums, 1, 10_000_000, integer=True)

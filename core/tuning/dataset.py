@@ -4,9 +4,10 @@ ground-truth future and of M candidates sampled from what the generator offers i
 Drop rule (documented in docs/trajectory-generation.md): a ground truth is left out when, on the cost
 samples, its acceleration exceeds `max_truth_accel_mps2` or its speed `max_truth_speed_mps` (tracking
 glitches, not driving), or it passes within `min_truth_ego_distance_m` of the ego's planned position
-at the same time (a near-collision is not what the driver chose). Candidates within
-`min_negative_distance_m` of the truth are not negatives; a datum with no negative left teaches
-nothing and is left out too.
+at the same time (a near-collision is not what the driver chose), or (with the default
+truth = "nearest_candidate") no candidate comes within `max_positive_distance_m` of it (a manoeuvre the
+generator cannot express). Candidates within `min_negative_distance_m` of the truth are not
+negatives; a datum with no negative left teaches nothing and is left out too.
 """
 
 from __future__ import annotations
@@ -23,30 +24,49 @@ from core.tuning.config import AutoTuneConfig
 
 
 @dataclass(slots=True)
+class DatumCosts:
+    truth: np.ndarray  # (3,) sub-costs of the truth (or of the candidate nearest to it)
+    negatives: np.ndarray  # (m <= M, 3)
+    pool: np.ndarray  # (C, 3) sub-costs of every feasible candidate
+    pool_distance_m: np.ndarray  # (C,) mean distance to the truth over the cost horizon
+    pool_log_prior: np.ndarray  # (C,)
+
+
+@dataclass(slots=True)
 class TuningData:
+    """Per datum the hinge's inputs, plus every feasible candidate with its distance to the truth: a
+    full evaluation of any θ (which candidate wins, how far it is from what happened) needs no new
+    generation, because the candidates do not depend on θ."""
+
     truth: np.ndarray  # (N, 3) sub-costs of the ground truth
     negatives: np.ndarray  # (N, M, 3)
     mask: np.ndarray  # (N, M) bool: a sampled negative (rows with fewer candidates are padded)
     group: np.ndarray  # (N,) the datum's log, for splits by log
+    pool: np.ndarray  # (N, C, 3) every feasible candidate's sub-costs, padded
+    pool_distance_m: np.ndarray  # (N, C), inf where padded
+    pool_log_prior: np.ndarray  # (N, C)
     dropped: dict[str, int] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.truth)
 
     def take(self, rows: np.ndarray) -> TuningData:
-        return TuningData(self.truth[rows], self.negatives[rows], self.mask[rows], self.group[rows], dict(self.dropped))
+        return TuningData(self.truth[rows], self.negatives[rows], self.mask[rows], self.group[rows], self.pool[rows],
+                          self.pool_distance_m[rows], self.pool_log_prior[rows], dict(self.dropped))
 
     @classmethod
-    def stack(cls, parts: list[tuple[np.ndarray, np.ndarray, int]], negatives: int, dropped: Counter) -> TuningData:
+    def stack(cls, parts: list[tuple[DatumCosts, int]], negatives: int, dropped: Counter) -> TuningData:
         n = len(parts)
-        truth = np.zeros((n, 3))
-        neg = np.zeros((n, negatives, 3))
-        mask = np.zeros((n, negatives), bool)
+        width = max((len(c.pool) for c, _ in parts), default=1)
+        truth, neg, mask = np.zeros((n, 3)), np.zeros((n, negatives, 3)), np.zeros((n, negatives), bool)
         group = np.zeros(n, np.int64)
-        for i, (t, c, g) in enumerate(parts):
-            truth[i], group[i] = t, g
-            neg[i, : len(c)], mask[i, : len(c)] = c, True
-        return cls(truth, neg, mask, group, dict(dropped))
+        pool, dist, prior = np.zeros((n, width, 3)), np.full((n, width), np.inf), np.full((n, width), -np.inf)
+        for i, (c, g) in enumerate(parts):
+            truth[i], group[i] = c.truth, g
+            neg[i, : len(c.negatives)], mask[i, : len(c.negatives)] = c.negatives, True
+            k = len(c.pool)
+            pool[i, :k], dist[i, :k], prior[i, :k] = c.pool, c.pool_distance_m, c.pool_log_prior
+        return cls(truth, neg, mask, group, pool, dist, prior, dict(dropped))
 
 
 def truth_drop_reason(truth_xy: np.ndarray, step_s: float, cfg: AutoTuneConfig,
@@ -68,8 +88,8 @@ def truth_drop_reason(truth_xy: np.ndarray, step_s: float, cfg: AutoTuneConfig,
 
 
 def datum_costs(cands: CandidateSet, truth_xy: np.ndarray, gen: GenerationConfig, cfg: AutoTuneConfig,
-                rng: np.random.Generator, ego_plan: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | str:
-    """(truth sub-costs (3,), negatives' sub-costs (m <= M, 3)) of one datum, or why it is dropped.
+                rng: np.random.Generator, ego_plan: np.ndarray | None = None) -> DatumCosts | str:
+    """The tuning inputs of one datum, or why it is dropped.
     `truth_xy` (T + 1, 2) runs from the current position over at least the cost horizon."""
     n = gen.cost_steps + 1
     if len(truth_xy) < n:
@@ -79,11 +99,23 @@ def datum_costs(cands: CandidateSet, truth_xy: np.ndarray, gen: GenerationConfig
     if reason is not None:
         return reason
     distance = np.mean(np.hypot(*(cands.xy[:, 1:n] - truth_xy[None, 1:]).transpose(2, 0, 1)), axis=1)
-    pool = np.flatnonzero(cands.feasible & (distance >= cfg.min_negative_distance_m))
+    distance = np.where(cands.feasible, distance, np.inf)
+    nearest = int(np.argmin(distance))
+    if cfg.truth == "nearest_candidate":
+        if distance[nearest] > cfg.max_positive_distance_m:
+            return "no candidate near the truth"
+        truth_costs = cands.sub_costs[nearest]
+    else:
+        truth_costs = sub_costs(truth_xy, gen.step_s, ego_plan)
+    usable = np.isfinite(distance) & (distance >= cfg.min_negative_distance_m)
+    if cfg.negatives_from == "same_intention":
+        usable &= cands.intention == cands.intention[nearest]
+    pool = np.flatnonzero(usable)
     if len(pool) == 0:
         return "no candidate differs from the truth"
     pick = pool if len(pool) <= cfg.negatives else np.sort(rng.choice(pool, cfg.negatives, replace=False))
-    return sub_costs(truth_xy, gen.step_s, ego_plan), cands.sub_costs[pick]
+    ok = np.flatnonzero(np.isfinite(distance) & (cands.prior > 0))
+    return DatumCosts(truth_costs, cands.sub_costs[pick], cands.sub_costs[ok], distance[ok], np.log(cands.prior[ok]))
 
 
 @dataclass(slots=True)
@@ -104,5 +136,5 @@ def tuning_data(datums: list[Datum], gen: GenerationConfig, cfg: AutoTuneConfig)
         if isinstance(result, str):
             dropped[result] += 1
         else:
-            parts.append((result[0], result[1], d.group))
+            parts.append((result, d.group))
     return TuningData.stack(parts, cfg.negatives, dropped)

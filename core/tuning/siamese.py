@@ -35,6 +35,9 @@ class TunedWeights:
     identifiable: np.ndarray  # (3,) bool
     scale: np.ndarray  # (3,) mean absolute truth-candidate difference per sub-cost
     loss: list[float] = field(default_factory=list)  # every 10th step
+    margin: float = 0.0
+    validation_distance_m: float = float("nan")  # selection_distance on the data θ was chosen with
+    margins_tried: list[dict] = field(default_factory=list)
 
     @property
     def weights(self) -> CostWeights:
@@ -46,7 +49,8 @@ class TunedWeights:
                 "weights": {k: round(v, 6) for k, v in self.weights.as_dict().items()},
                 "identifiable": dict(zip(SUB_COSTS, self.identifiable.tolist(), strict=True)),
                 "typical_difference": dict(zip(SUB_COSTS, self.scale.round(6).tolist(), strict=True)),
-                "final_loss": self.loss[-1] if self.loss else None}
+                "final_loss": self.loss[-1] if self.loss else None, "margin": self.margin,
+                "validation_distance_m": round(self.validation_distance_m, 4), "margins_tried": self.margins_tried}
 
 
 def typical_difference(data: TuningData) -> np.ndarray:
@@ -68,7 +72,8 @@ def identifiable(data: TuningData) -> np.ndarray:
     return (diff > _INFORMATIVE).mean(axis=0) >= MIN_INFORMATIVE_SHARE
 
 
-def fit_direction(data: TuningData, cfg: AutoTuneConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
+def fit_direction(data: TuningData, cfg: AutoTuneConfig,
+                  margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
     """(θ L1-normalised with 0 where not identifiable, identifiable mask, scale, loss every 10 steps)."""
     scale = typical_difference(data)
     ident = identifiable(data)
@@ -85,7 +90,7 @@ def fit_direction(data: TuningData, cfg: AutoTuneConfig) -> tuple[np.ndarray, np
     for step in range(cfg.steps):
         opt.zero_grad()
         theta = torch.softmax(w, dim=0)
-        loss = (torch.relu(diff @ theta + cfg.margin) * mask).sum() / pairs
+        loss = (torch.relu(diff @ theta + margin) * mask).sum() / pairs
         loss.backward()
         opt.step()
         if step % 10 == 0 or step == cfg.steps - 1:
@@ -148,8 +153,28 @@ def fit_temperature(data: TuningData, direction: np.ndarray) -> float:
     return float(np.exp(0.5 * (lo + hi)))
 
 
+def selection_distance(data: TuningData, weights: np.ndarray) -> float:
+    """A full evaluation of θ: the mean distance (m, over the cost horizon) between each datum's truth
+    and the candidate the posterior prior * exp(-C) ranks first."""
+    if len(data) == 0:
+        return float("nan")
+    logit = data.pool_log_prior - np.where(np.isfinite(data.pool_distance_m), data.pool @ weights, np.inf)
+    best = np.argmax(logit, axis=1)
+    return float(np.mean(data.pool_distance_m[np.arange(len(data)), best]))
+
+
 def tune(train: TuningData, validation: TuningData | None, cfg: AutoTuneConfig) -> TunedWeights:
-    direction, ident, scale, history = fit_direction(train, cfg)
-    direction = fill_unidentified(direction, ident)
     held = validation if validation is not None and len(validation) else train
-    return TunedWeights(direction, fit_temperature(held, direction), ident, scale, history)
+    best: TunedWeights | None = None
+    tried = []
+    for margin in cfg.margins:
+        direction, ident, scale, history = fit_direction(train, cfg, margin)
+        direction = fill_unidentified(direction, ident)
+        tuned = TunedWeights(direction, fit_temperature(held, direction), ident, scale, history, margin)
+        tuned.validation_distance_m = selection_distance(held, tuned.weights.as_array())
+        tried.append({"margin": margin, "theta": dict(zip(SUB_COSTS, direction.round(6).tolist(), strict=True)),
+                      "validation_distance_m": round(tuned.validation_distance_m, 4)})
+        if best is None or tuned.validation_distance_m < best.validation_distance_m:
+            best = tuned
+    best.margins_tried = tried
+    return best
