@@ -107,6 +107,31 @@ def zero_shot_table(report: dict[str, Any]) -> Table | None:
             ["model", "weights", "ADE 3 s", "FDE 3 s", "N"], rows)
 
 
+def cost_table(report: dict[str, Any]) -> Table | None:
+    """The area's tuned trajectory-cost θ beside Apollo's defaults and uniform θ on the tuning data's
+    validation logs: how often each ranks the truth first, and how far its winner lands from it."""
+    tuned = report.get("tuning", {}).get("trajectory_cost")
+    if not tuned:
+        return None
+    if "skipped" in tuned:
+        return ("Trajectory cost θ", ["θ", "note"], [["tuned", tuned["skipped"]]])
+    rows = []
+
+    def theta(t: dict[str, float]) -> str:
+        return " / ".join(_f(t[k], 3) for k in ("acceleration", "centripetal", "collision"))
+
+    ident = [k for k, v in tuned["identifiable"].items() if not v]
+    note = f"margin {tuned['margin']}; {tuned['datums']['used']} datums" + (
+        f"; {', '.join(ident)} not identifiable (set at Apollo's ratio)" if ident else "")
+    rows.append(["tuned", theta(tuned["theta"]), _f(tuned["temperature"], 3), f"{tuned['rank_first']:.1%}",
+                 _f(tuned["validation_distance_m"], 3), note])
+    for name, b in tuned.get("baselines", {}).items():
+        rows.append([name, theta(b["theta"]), _f(b["temperature"], 3), f"{b['rank_first']:.1%}",
+                     _f(b.get("validation_distance_m"), 3), ""])
+    return ("Trajectory cost θ (acceleration / centripetal / collision)",
+            ["θ", "weights", "temperature", "truth ranked first", "winner's distance (m)", "note"], rows)
+
+
 def report_tables(report: dict[str, Any]) -> list[Table]:
     metrics = report["metrics"]
     tables: list[Table | None] = [
@@ -114,7 +139,8 @@ def report_tables(report: dict[str, Any]) -> list[Table]:
         table_one(metrics, "overall", "Table I — ADE/FDE (m), all obstacles"),
         grouped_table(metrics, "by_behaviour", "Table II — per behaviour, 3 s ADE/FDE (m) and N"),
         grouped_table(metrics, "by_type", "Per obstacle type, 3 s ADE/FDE (m) and N"),
-        uncertainty_table(metrics), class_table(metrics), training_table(report), zero_shot_table(report)]
+        uncertainty_table(metrics), class_table(metrics), cost_table(report), training_table(report),
+        zero_shot_table(report)]
     skipped = [[n, r["skipped"]] for n, r in metrics.items() if "skipped" in r]
     if skipped:
         tables.append(("Not evaluated", ["model", "reason"], skipped))

@@ -51,7 +51,7 @@ def _priors(models: dict[str, PredictionModel], data: TrainingData) -> dict[str,
     return out
 
 
-def _row_inputs(data: TrainingData, rows: np.ndarray, geom: LaneGeometry, cfg: JobConfig,
+def row_inputs(data: TrainingData, rows: np.ndarray, geom: LaneGeometry, cfg: JobConfig,
                 priors: dict[str, np.ndarray | None]) -> list[tuple[ObstacleState, list[Intention]]]:
     hist = {k: v[rows] for k, v in data.features["history"].items()}
     states = states_from_history(hist, cfg.annotate.step_s, cfg.generation)
@@ -65,7 +65,7 @@ def _row_inputs(data: TrainingData, rows: np.ndarray, geom: LaneGeometry, cfg: J
     return out
 
 
-def _truth(data: TrainingData, rows: np.ndarray, steps: int) -> np.ndarray:
+def truth_positions(data: TrainingData, rows: np.ndarray, steps: int) -> np.ndarray:
     current = data.features["history"]["history_xy"][rows, -1][:, None, :]
     return np.concatenate([current, data.future_xy[rows, :steps]], axis=1)
 
@@ -89,8 +89,8 @@ def tune_cost_weights(cfg: JobConfig, models: dict[str, PredictionModel], data: 
     if len(rows) > auto.max_datums:
         rows = np.sort(rng.choice(rows, auto.max_datums, replace=False))
     t0 = time.perf_counter()
-    inputs = _row_inputs(data, rows, geom, cfg, _priors(models, data))
-    truth = _truth(data, rows, steps)
+    inputs = row_inputs(data, rows, geom, cfg, _priors(models, data))
+    truth = truth_positions(data, rows, steps)
     groups = data.groups()[rows]
     datums = [Datum(s, i, truth[k], int(groups[k])) for k, (s, i) in enumerate(inputs)]
     progress(0.3, {"datums": len(datums)})
@@ -148,7 +148,7 @@ def evaluate_generation(cfg: JobConfig, models: dict[str, PredictionModel], data
                 cfg.generation.steps)
     t0 = time.perf_counter()
     priors = _priors(models, data)
-    inputs = _row_inputs(data, rows, geom, cfg, priors)
+    inputs = row_inputs(data, rows, geom, cfg, priors)
     best = {name: np.zeros((len(rows), steps, 2)) for name in weights}
     top_k = cfg.generation.top_k
     for k, (state, intentions) in enumerate(inputs):

@@ -13,7 +13,6 @@ from core.trajectory.cost import CostWeights, sub_costs, total_cost
 from core.trajectory.profiles import lateral, longitudinal
 from core.trajectory.reference import ReferencePath
 
-
 HOLD_MAX_OFFSET_M = 1.0  # beyond this from a path's centre line the obstacle is not in its lane
 
 

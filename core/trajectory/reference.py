@@ -14,7 +14,6 @@ import numpy as np
 from core.labels.lane_geometry import LaneGeometry
 from core.maps.geometry import cumulative_arclength, drop_repeated_points
 
-
 BACK_EXTENSION_M = 30.0
 
 

@@ -118,6 +118,7 @@ def test_ngsim_end_to_end(service, lanker, tmp_path):
     kf3 = next(m for m in report["metrics"]["kalman"]["overall"] if m["horizon_s"] == 3.0)
     assert kf3["count"] == count and kf3["ade_m"] > 0
     _check_learned_models(manifest, files, report)
+    _check_trajectory_cost(manifest, report, cv3_count=count)
 
     # Moving to a new area: a job warm-started from this bundle reports it zero-shot beside its own.
     warm = c.follow_job(c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]], config={"models": TINY_MODELS},
@@ -154,6 +155,25 @@ def _check_learned_models(manifest: dict, files: dict[str, bytes], report: dict)
         feeds = {i["name"]: _example_input(i) for i in entry["signature"]["inputs"]}
         (out, *_) = run_onnx(graph, feeds)
         assert out.shape[0] == 2 and np.isfinite(out).all(), name
+
+
+def _check_trajectory_cost(manifest: dict, report: dict, cv3_count: int) -> None:
+    """The tune stage learned θ for the area; the bundle carries it and the report evaluates the
+    intention + generation pipeline beside the direct models, on the same held-out windows."""
+    cost = manifest["trajectory_cost"]
+    assert cost["source"] == "tuned", cost
+    tuned = report["tuning"]["trajectory_cost"]
+    assert cost["weights"] == tuned["weights"] and cost["datums"] == tuned["datums"]["used"] > 100
+    theta = np.array(list(cost["theta"].values()))
+    assert (theta >= 0).all() and abs(theta.sum() - 1.0) < 1e-5
+    # NGSIM has no ego: collision cannot be tuned, and says so.
+    assert cost["identifiable"] == {"acceleration": True, "centripetal": True, "collision": False}
+    assert cost["generation"]["horizon_s"] == 8.0
+    for name in ("generation", "generation_apollo", "generation_uniform"):
+        at3 = next(m for m in report["metrics"][name]["overall"] if m["horizon_s"] == 3.0)
+        assert at3["count"] == cv3_count and 0 < at3["ade_m"] < 3.0, name
+    assert report["metrics"]["generation"]["theta"] == tuned["weights"]
+    assert report["metrics"]["generation"]["priors"] == {"junction_exit": "model", "lane_sequence": "model"}
 
 
 def _example_input(spec: dict) -> np.ndarray:
