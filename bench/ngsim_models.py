@@ -80,7 +80,18 @@ def run_area(c: FleetcastClient, area: str, data: Path, tmp: Path, body: dict) -
     job = c.follow_job(job["id"], timeout_s=6 * 3600, poll_s=5.0)
     if job["state"] != "succeeded":
         raise SystemExit(f"job failed: {json.dumps(job, indent=1)[:3000]}")
+    print_bundle_cost(c, job["bundle_id"], tmp)
     return c.report(job["bundle_id"]), job["bundle_id"]
+
+
+def print_bundle_cost(c: FleetcastClient, bundle_id: str, tmp: Path) -> None:
+    """What the vehicles of the area will rank generated trajectories with, read from the signed-off
+    bundle itself rather than from the report."""
+    from core.bundles.archive import read_verified_bundle
+
+    manifest, _ = read_verified_bundle(c.download_bundle(bundle_id, tmp / f"{bundle_id}.tar"))
+    print(f"bundle v{manifest['version']} trajectory_cost: "
+          f"{json.dumps({k: v for k, v in manifest['trajectory_cost'].items() if k != 'generation'})}", flush=True)
 
 
 def main() -> None:

@@ -53,3 +53,9 @@ class BundleError(FleetcastError):
     """A model bundle is malformed or fails verification."""
 
     kind = "bundle_error"
+
+
+class TuningError(FleetcastError):
+    """The data cannot tune what was asked (nothing in it tells the truth from its candidates)."""
+
+    kind = "tuning_error"

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from core.errors import TuningError
 from core.evaluation.metrics import evaluate_predictions
 from core.labels.lane_geometry import LaneGeometry
 from core.models.base import PredictionModel, TrainingData
@@ -99,7 +100,10 @@ def tune_cost_weights(cfg: JobConfig, models: dict[str, PredictionModel], data: 
         return {"skipped": "every datum was dropped", "dropped": td.dropped}
     progress(0.7, {"datums": len(td)})
     train, held = _split(td, auto.validation_fraction, rng)
-    tuned = tune(train, held, auto)
+    try:
+        tuned = tune(train, held, auto)
+    except TuningError as e:
+        return {"skipped": str(e), "dropped": td.dropped}
     judged = held if held is not None else train
     baselines = {}
     for name, w in (("apollo", APOLLO_DEFAULT), ("uniform", UNIFORM)):

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from core.errors import TuningError
 from core.trajectory.cost import APOLLO_DEFAULT, SUB_COSTS, CostWeights
 from core.tuning.config import AutoTuneConfig
 from core.tuning.dataset import TuningData
@@ -78,7 +79,8 @@ def fit_direction(data: TuningData, cfg: AutoTuneConfig,
     scale = typical_difference(data)
     ident = identifiable(data)
     if not ident.any():
-        raise ValueError("no sub-cost differs between the ground truth and its candidates: nothing to tune")
+        raise TuningError("no sub-cost tells the ground truth from its candidates in enough pairs: nothing to tune",
+                          datums=len(data), pairs=int(data.mask.sum()))
     torch.manual_seed(cfg.seed)
     cols = np.flatnonzero(ident)
     diff = torch.as_tensor(data.truth[:, None, cols] - data.negatives[..., cols], dtype=torch.float64)
