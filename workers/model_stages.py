@@ -13,7 +13,7 @@ from core.pipeline import indirect, steps
 from core.pipeline.config import config_hash
 from storage.blobs import BlobStore
 from workers.model_store import load_models, save_models
-from workers.stages import StageContext, area_map
+from workers.stages import StageContext, _drive_log, area_map
 from workers.training_data import job_rows
 from workers.warm_start import source_models
 
@@ -75,11 +75,16 @@ def stage_tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         tuning["trajectory_cost"] = {"skipped": "the area has no map: trajectories are generated along its lanes"}
     else:
         tuning["trajectory_cost"] = indirect.tune_cost_weights(ctx.cfg, models, data, lane_geometry(amap.index),
-                                                               _half(ctx.progress, 1))
+                                                               _half(ctx.progress, 1), _logs(ctx, ctx.train_logs))
     save_models(ctx.blobs, prefix, models, {**extra, "tuning": tuning})
     cost = tuning["trajectory_cost"]
     return prefix, {"windows": int(len(data)), "models_tuned": len(tuning),
                     "cost_datums": (cost.get("datums") or {}).get("used", 0)}
+
+
+def _logs(ctx: StageContext, refs: list) -> list:  # noqa: ANN001 - LogRef
+    """The decoded logs, in the order job_rows stacks them (their ego plans feed the collision term)."""
+    return [_drive_log(ctx, ref) for ref in refs]
 
 
 def _half(progress, index: int):  # noqa: ANN001, ANN202 - the stage's progress callback
@@ -99,7 +104,8 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     amap = area_map(ctx)
     if amap is not None and "weights" in cost:
         metrics.update(indirect.evaluate_generation(ctx.cfg, models, data, lane_geometry(amap.index),
-                                                    indirect.weights_from_tuning(cost), _half(ctx.progress, 1)))
+                                                    indirect.weights_from_tuning(cost), _half(ctx.progress, 1),
+                                                    _logs(ctx, ctx.eval_logs)))
     doc: dict[str, Any] = {"metrics": metrics, "windows": int(len(data))}
     if source:
         # The source area's bundle, unchanged, on this area's held-out rows: what adaptation gains.

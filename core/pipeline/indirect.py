@@ -13,9 +13,11 @@ import numpy as np
 from core.errors import TuningError
 from core.evaluation.metrics import evaluate_predictions
 from core.labels.lane_geometry import LaneGeometry
+from core.logs.contract import DriveLog
 from core.models.base import PredictionModel, TrainingData
 from core.pipeline.config import JobConfig
 from core.trajectory.cost import APOLLO_DEFAULT, UNIFORM, CostWeights
+from core.trajectory.ego_plan import plan_positions
 from core.trajectory.generate import Intention, ObstacleState, candidates, posterior
 from core.trajectory.intentions import row_intentions
 from core.trajectory.state import states_from_history
@@ -66,15 +68,36 @@ def row_inputs(data: TrainingData, rows: np.ndarray, geom: LaneGeometry, cfg: Jo
     return out
 
 
+def ego_plans(data: TrainingData, rows: np.ndarray, logs: list[DriveLog] | None, cfg: JobConfig) -> list:
+    """Per row the ego's planned positions over the generation horizon (None without a plan), from
+    the row's log (`logs` aligned with data.log_index; None: no plans at all)."""
+    out: list[np.ndarray | None] = [None] * len(rows)
+    if not logs or data.log_index is None or data.keys is None:
+        return out
+    gen = cfg.generation
+    for li, log in enumerate(logs):
+        sel = np.flatnonzero(data.log_index[rows] == li)
+        if len(sel) == 0:
+            continue
+        plans = plan_positions(log, data.keys["timestamp_ns"][rows[sel]], gen.step_s, gen.steps,
+                               cfg.labels.plan_max_age_s)
+        if plans is None:
+            continue
+        for k, plan in zip(sel.tolist(), plans, strict=True):
+            out[k] = plan if np.isfinite(plan[:, 0]).any() else None
+    return out
+
+
 def truth_positions(data: TrainingData, rows: np.ndarray, steps: int) -> np.ndarray:
     current = data.features["history"]["history_xy"][rows, -1][:, None, :]
     return np.concatenate([current, data.future_xy[rows, :steps]], axis=1)
 
 
 def tune_cost_weights(cfg: JobConfig, models: dict[str, PredictionModel], data: TrainingData, geom: LaneGeometry,
-                      progress: Progress = _noop) -> dict[str, Any]:
+                      progress: Progress = _noop, logs: list[DriveLog] | None = None) -> dict[str, Any]:
     """θ for the area from held-in rows with a full cost-horizon future; the report says what was
-    learned, from how much, what was dropped and how tuned, default and uniform θ rank the truth."""
+    learned, from how much, what was dropped and how tuned, default and uniform θ rank the truth.
+    `logs` (aligned with data.log_index) supply the ego's plans for the collision term."""
     reason = skip_reason(data)
     if reason is not None:
         return {"skipped": reason}
@@ -93,7 +116,8 @@ def tune_cost_weights(cfg: JobConfig, models: dict[str, PredictionModel], data: 
     inputs = row_inputs(data, rows, geom, cfg, _priors(models, data))
     truth = truth_positions(data, rows, steps)
     groups = data.groups()[rows]
-    datums = [Datum(s, i, truth[k], int(groups[k])) for k, (s, i) in enumerate(inputs)]
+    plans = ego_plans(data, rows, logs, cfg)
+    datums = [Datum(s, i, truth[k], int(groups[k]), plans[k]) for k, (s, i) in enumerate(inputs)]
     progress(0.3, {"datums": len(datums)})
     td = tuning_data(datums, gen, auto)
     if len(td) == 0:
@@ -141,7 +165,8 @@ def weights_from_tuning(tuning: dict[str, Any]) -> dict[str, CostWeights]:
 
 
 def evaluate_generation(cfg: JobConfig, models: dict[str, PredictionModel], data: TrainingData, geom: LaneGeometry,
-                        weights: dict[str, CostWeights], progress: Progress = _noop) -> dict[str, Any]:
+                        weights: dict[str, CostWeights], progress: Progress = _noop,
+                        logs: list[DriveLog] | None = None) -> dict[str, Any]:
     """ADE/FDE of the most probable generated trajectory of every vehicle row, per θ, in the same
     format as the direct models; candidates are generated once per row and ranked under each θ."""
     reason = skip_reason(data)
@@ -153,10 +178,11 @@ def evaluate_generation(cfg: JobConfig, models: dict[str, PredictionModel], data
     t0 = time.perf_counter()
     priors = _priors(models, data)
     inputs = row_inputs(data, rows, geom, cfg, priors)
+    plans = ego_plans(data, rows, logs, cfg)
     best = {name: np.zeros((len(rows), steps, 2)) for name in weights}
     top_k = cfg.generation.top_k
     for k, (state, intentions) in enumerate(inputs):
-        cands = candidates(state, intentions, cfg.generation)
+        cands = candidates(state, intentions, cfg.generation, plans[k])
         for name, w in weights.items():
             best[name][k] = posterior(cands, w, top_k).best[:steps]
         if k % 500 == 0:

@@ -60,9 +60,11 @@ def typical_difference(data: TuningData) -> np.ndarray:
     return diff.mean(axis=0) if len(diff) else np.zeros(3)
 
 
-# A sub-cost is identifiable when it tells the truth from a candidate in at least this share of pairs
-# (the collision term does in the few where a candidate runs into the ego's plan).
-MIN_INFORMATIVE_SHARE = 0.01
+# A sub-cost is identifiable when it tells the truth from a candidate in at least this share and this
+# number of pairs. The collision term does so only where a candidate runs into the ego's plan: about
+# 0.5 % of pairs in simulated logs, where the ego is one car among many.
+MIN_INFORMATIVE_SHARE = 0.001
+MIN_INFORMATIVE_PAIRS = 50
 _INFORMATIVE = 1e-6
 
 
@@ -70,7 +72,8 @@ def identifiable(data: TuningData) -> np.ndarray:
     diff = np.abs(data.negatives - data.truth[:, None, :])[data.mask]
     if len(diff) == 0:
         return np.zeros(3, bool)
-    return (diff > _INFORMATIVE).mean(axis=0) >= MIN_INFORMATIVE_SHARE
+    informative = diff > _INFORMATIVE
+    return (informative.mean(axis=0) >= MIN_INFORMATIVE_SHARE) & (informative.sum(axis=0) >= MIN_INFORMATIVE_PAIRS)
 
 
 def fit_direction(data: TuningData, cfg: AutoTuneConfig,
