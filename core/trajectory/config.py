@@ -54,6 +54,14 @@ class GenerationConfig:
         number(s, "path_extension_m", self.path_extension_m, 0.0, 5000.0)
         number(s, "top_k", self.top_k, 1, 1000, integer=True)
         number(s, "cost_horizon_s", self.cost_horizon_s, 1.0, self.horizon_s)
+        # Sub-costs are read every 0.5 s (core.trajectory.cost): the step must divide it and the cost
+        # horizon must be a whole number of such samples.
+        if abs(round(0.5 / self.step_s) * self.step_s - 0.5) > 1e-9:
+            raise ConfigError(f"{s}.step_s = {self.step_s} must divide 0.5 s, the cost sample interval",
+                              section=s, key="step_s")
+        if abs(round(self.cost_horizon_s / 0.5) * 0.5 - self.cost_horizon_s) > 1e-9:
+            raise ConfigError(f"{s}.cost_horizon_s = {self.cost_horizon_s} must be a multiple of 0.5 s",
+                              section=s, key="cost_horizon_s")
 
     @property
     def steps(self) -> int:

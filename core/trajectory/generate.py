@@ -82,10 +82,29 @@ def candidates(state: ObstacleState, intentions: list[Intention], cfg: Generatio
         # hold profile of a path the obstacle is not on (a neighbour lane's) is no candidate.
         feasible[np.abs(l0) > HOLD_MAX_OFFSET_M, :, -1] = False
     feasible = feasible.ravel()
+    # Grid points can give the same trajectory (every end time of a zero mean acceleration from zero
+    # acceleration; every lateral profile of an obstacle on the centre line). Copies would share out
+    # the probability of one trajectory and fill the top k with it: keep the first of each.
+    feasible &= _first_of_copies(xy)
     prior = np.array([it.prior for it in intentions], dtype=np.float64)[intention]
     costed = xy[:, : cfg.cost_steps + 1]
     return CandidateSet(xy, intention, prior, feasible, sub_costs(costed, cfg.step_s, ego_plan),
                         [it.name for it in intentions])
+
+
+_COPY_TOLERANCE_M = 0.01
+
+
+def _first_of_copies(xy: np.ndarray) -> np.ndarray:
+    """(C,) True for the first of each group of candidates that agree within 1 cm at 1, 2, 4 and 8 s
+    (and the last sample), compared on a 1 cm grid."""
+    n = xy.shape[1] - 1
+    probes = sorted({min(n, k) for k in (10, 20, 40, 80, n)})
+    key = np.round(xy[:, probes].reshape(len(xy), -1) / _COPY_TOLERANCE_M).astype(np.int64)
+    _, first = np.unique(key, axis=0, return_index=True)
+    keep = np.zeros(len(xy), bool)
+    keep[first] = True
+    return keep
 
 
 def posterior(cands: CandidateSet, weights: CostWeights | np.ndarray, top_k: int) -> Generated:

@@ -2,7 +2,7 @@
 
 Longitudinal: quartic s(t) from (0, v0, a0) to speed v_T with zero acceleration at the end time T,
 then v_T held (quartic, because the end position is free). A profile whose speed would turn negative
-stops and stays stopped: a car brakes to a standstill, it does not reverse. Lateral: quintic l(s) from
+stands still instead: a car brakes to a standstill, it does not reverse. Lateral: quintic l(s) from
 (l0, slope, 0) to the centre line (0, 0, 0) over a settle distance, as a function of the distance
 travelled (see `lateral`). All profiles of an obstacle come out of one array expression; the grid is
 GenerationConfig's.
@@ -52,11 +52,20 @@ def longitudinal(v0: float, a0: float, cfg: GenerationConfig, max_speed_mps: flo
     s = s_poly + np.where(inside, 0.0, v_end[:, None] * (t - big_t))
     v = np.where(inside, v_poly, v_end[:, None])
     a = np.where(inside, a_poly, 0.0)
-    # Where the speed would turn negative, hold the position reached: stopped, not reversing.
-    stopped = np.logical_or.accumulate(v < 0.0, axis=1)
-    s = np.where(stopped, np.maximum.accumulate(np.where(stopped, -np.inf, s), axis=1), s)
-    a = np.where(stopped, 0.0, a)
-    jerk = np.where(inside & ~stopped, jerk, 0.0)
+    # Where the speed would turn negative the car stands instead of reversing; a profile whose end speed
+    # is positive (a measured deceleration of a car about to move off) starts again once the
+    # polynomial's speed turns positive. Such rows are integrated from the clamped speed.
+    dips = (v < 0.0).any(axis=1)
+    if dips.any():
+        vc = np.maximum(v[dips], 0.0)
+        dt = cfg.step_s
+        s[dips] = np.concatenate([np.zeros((int(dips.sum()), 1)),
+                                  np.cumsum(0.5 * (vc[:, 1:] + vc[:, :-1]) * dt, axis=1)], axis=1)
+        standing = v[dips] < 0.0
+        a[dips] = np.where(standing, 0.0, a[dips])
+        jerk[dips] = np.where(standing, 0.0, jerk[dips])
+        v[dips] = vc
+    jerk = np.where(inside, jerk, 0.0)
     excess = (
         np.maximum(np.max(v, axis=1) - vmax, 0.0)
         + np.maximum(np.max(a, axis=1) - cfg.max_accel_mps2, 0.0)

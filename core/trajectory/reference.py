@@ -63,11 +63,11 @@ def polyline_reference(points: np.ndarray, extension_m: float, route: tuple[int,
     d_last = pts[-1] - pts[-2]
     if extension_m > 0:
         pts = np.vstack([pts, pts[-1] + d_last / np.linalg.norm(d_last) * extension_m])
-        # And a little behind the start: a candidate route may begin just ahead of the obstacle (a
-        # neighbour lane that starts there, a successor of overlapping lanes), and a projection clamped
-        # to the start would put the candidate's first point beside the obstacle instead of on it.
-        d_first = pts[1] - pts[0]
-        pts = np.vstack([pts[0] - d_first / np.linalg.norm(d_first) * BACK_EXTENSION_M, pts])
+    # And a little behind the start: a candidate route may begin just ahead of the obstacle (a
+    # neighbour lane that starts there, a successor of overlapping lanes), and a projection clamped
+    # to the start would put the candidate's first point beside the obstacle instead of on it.
+    d_first = pts[1] - pts[0]
+    pts = np.vstack([pts[0] - d_first / np.linalg.norm(d_first) * BACK_EXTENSION_M, pts])
     d = np.diff(pts, axis=0)
     seg_heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
     return ReferencePath(pts, cumulative_arclength(pts), np.append(seg_heading, seg_heading[-1]), route)

@@ -21,9 +21,6 @@ def states_from_history(history: dict[str, np.ndarray], step_s: float, cfg: Gene
     k = max(3, int(round(ACCEL_WINDOW_S / step_s)) + 1)
     v = history["history_speed"][:, -k:].astype(np.float64)
     ok = history["history_valid"][:, -k:].astype(bool)
-    # The first valid step's speed comes from one difference less; skip each row's first valid step.
-    first = np.argmax(ok, axis=1)
-    ok = ok & (np.arange(ok.shape[1])[None, :] > first[:, None])
     t = np.arange(v.shape[1]) * step_s
     n = ok.sum(axis=1)
     tm = np.where(ok, t, 0.0).sum(axis=1) / np.maximum(n, 1)

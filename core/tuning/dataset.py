@@ -107,7 +107,14 @@ def datum_costs(cands: CandidateSet, truth_xy: np.ndarray, gen: GenerationConfig
         truth_costs = cands.sub_costs[nearest]
     else:
         truth_costs = sub_costs(truth_xy, gen.step_s, ego_plan)
-    usable = np.isfinite(distance) & (distance >= cfg.min_negative_distance_m)
+    # Negatives are what the positive is not: measured from the candidate standing for the truth (or
+    # from the observed truth), and never the positive itself.
+    if cfg.truth == "nearest_candidate":
+        apart = np.mean(np.hypot(*(cands.xy[:, 1:n] - cands.xy[nearest, 1:n][None]).transpose(2, 0, 1)), axis=1)
+    else:
+        apart = distance
+    usable = np.isfinite(distance) & (apart >= cfg.min_negative_distance_m)
+    usable[nearest] = False
     if cfg.negatives_from == "same_intention":
         usable &= cands.intention == cands.intention[nearest]
     pool = np.flatnonzero(usable)

@@ -47,6 +47,7 @@ class TunedWeights:
     def as_dict(self) -> dict:
         return {"theta": dict(zip(SUB_COSTS, self.direction.round(6).tolist(), strict=True)),
                 "temperature": round(self.temperature, 6),
+                "temperature_at_bound": at_temperature_bound(self.temperature),
                 "weights": {k: round(v, 6) for k, v in self.weights.as_dict().items()},
                 "identifiable": dict(zip(SUB_COSTS, self.identifiable.tolist(), strict=True)),
                 "typical_difference": dict(zip(SUB_COSTS, self.scale.round(6).tolist(), strict=True)),
@@ -141,7 +142,7 @@ def fit_temperature(data: TuningData, direction: np.ndarray) -> float:
     (the log-likelihood is concave in β)."""
     if len(data) == 0:
         return 1.0
-    lo, hi = np.log(1e-4), np.log(1e4)
+    lo, hi = (float(np.log(b)) for b in TEMPERATURE_BOUNDS)
     g = (np.sqrt(5.0) - 1.0) / 2.0
     a, b = hi - g * (hi - lo), lo + g * (hi - lo)
     fa = truth_log_likelihood(data, np.exp(a) * direction)
@@ -156,6 +157,16 @@ def fit_temperature(data: TuningData, direction: np.ndarray) -> float:
             b = lo + g * (hi - lo)
             fb = truth_log_likelihood(data, np.exp(b) * direction)
     return float(np.exp(0.5 * (lo + hi)))
+
+
+TEMPERATURE_BOUNDS = (1e-4, 1e4)
+
+
+def at_temperature_bound(temperature: float) -> bool:
+    """The likelihood still rose at the edge of the search: the posterior is as sharp (or as flat) as
+    the search allows, and the report says so."""
+    lo, hi = TEMPERATURE_BOUNDS
+    return temperature < lo * 1.01 or temperature > hi / 1.01
 
 
 def selection_distance(data: TuningData, weights: np.ndarray) -> float:

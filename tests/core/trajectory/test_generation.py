@@ -134,3 +134,27 @@ def test_exit_intentions_follow_routes_through_the_junction(geom):
 
 def test_times_cover_the_horizon():
     assert np.isclose(times(CFG)[-1], CFG.horizon_s)
+
+
+def test_a_waiting_car_with_a_measured_deceleration_can_still_move_off():
+    lon = longitudinal(0.0, -2.0, CFG)
+    assert (np.diff(lon.s, axis=1) >= -1e-9).all()
+    moving_off = lon.end_speed_mps > 0
+    assert moving_off.any() and (lon.s[moving_off, -1] > 1.0).all()
+    assert np.allclose(lon.s[~moving_off], 0.0)
+
+
+def test_copies_are_kept_once_so_the_top_k_are_distinct_trajectories():
+    path = straight_reference(0.0, 0.0, 0.0, 500.0)
+    g = generate(ObstacleState(0.0, 0.0, 0.0, 10.0, 0.0), [Intention(path, 1.0, "a")], APOLLO_DEFAULT, CFG)
+    top = g.candidates.xy[g.top]
+    gaps = [np.abs(top[i] - top[j]).max() for i in range(len(top)) for j in range(i)]
+    assert min(gaps) > 0.01
+
+
+@pytest.mark.parametrize("override", [{"step_s": 0.3}, {"cost_horizon_s": 4.2}])
+def test_grids_the_cost_cannot_read_are_refused_when_the_job_is_created(override):
+    from core.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        GenerationConfig(**override)

@@ -45,3 +45,10 @@ def test_dropped_ground_truths_are_counted_by_reason() -> None:
     # With no weight on collision some drivers run up to the ego: those truths are unsafe, not choices.
     assert td.dropped.get("unsafe: near the ego's plan", 0) > 0
     assert len(td) + sum(td.dropped.values()) == 60
+
+
+def test_the_positive_is_never_its_own_negative():
+    data = planted_drivers(CostWeights(0.6, 0.3, 0.1), 4, PlantedConfig(drivers=40), GEN)
+    td = tuning_data([Datum(d.state, d.intentions, d.truth_xy, 0, d.ego_plan) for d in data], GEN, CFG)
+    same = np.all(np.isclose(td.negatives, td.truth[:, None, :]), axis=2) & td.mask
+    assert not same.any()
