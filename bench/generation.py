@@ -44,7 +44,7 @@ def frames_of(data, limit: int) -> list[np.ndarray]:  # noqa: ANN001 - TrainingD
 
 def run(data, geom, frames: list[np.ndarray], cfg) -> dict:  # noqa: ANN001
     label_cfg = LabelConfig()
-    counts, per_obstacle = [], []
+    counts, distinct, per_obstacle, speeds = [], [], [], []
     t0 = time.perf_counter()
     for rows in frames:
         hist = {k: v[rows] for k, v in data.features["history"].items()}
@@ -59,12 +59,17 @@ def run(data, geom, frames: list[np.ndarray], cfg) -> dict:  # noqa: ANN001
             g = generate(state, intents, APOLLO_DEFAULT, cfg.generation)
             per_obstacle.append(time.perf_counter() - o0 + share)
             counts.append(len(g.candidates))
+            distinct.append(int(g.candidates.feasible.sum()))
+            speeds.append(state.speed_mps)
     total = time.perf_counter() - t0
-    counts, per_obstacle = np.array(counts), np.array(per_obstacle)
+    counts, distinct, per_obstacle = np.array(counts), np.array(distinct), np.array(per_obstacle)
     big = counts >= 100
     return {"obstacles": len(counts), "seconds": round(total, 3), "obstacles_per_s": round(len(counts) / total, 1),
             "candidates_mean": round(float(counts.mean()), 1), "candidates_p50": int(np.median(counts)),
             "share_with_100_or_more": round(float(big.mean()), 3),
+            # Feasible and distinct: what the posterior actually ranks (copies and limit-breakers out).
+            "ranked_candidates_mean": round(float(distinct.mean()), 1),
+            "ranked_candidates_mean_moving": round(float(distinct[np.array(speeds) > 1.0].mean()), 1),
             "obstacles_per_s_with_100_or_more": round(float(1.0 / per_obstacle[big].mean()), 1) if big.any() else None,
             "ms_per_obstacle_p50": round(float(np.median(per_obstacle) * 1e3), 3),
             "ms_per_obstacle_p99": round(float(np.percentile(per_obstacle, 99) * 1e3), 3)}
