@@ -33,6 +33,9 @@ x-fleetcast-env: &fleetcast-env
   AWS_DEFAULT_REGION: ${FLEETCAST_S3_REGION:-us-east-1}
   # cpu | gpu -- which Celery queue training jobs go to (see the GPU note at the top).
   FLEETCAST_TRAIN_QUEUE: ${FLEETCAST_TRAIN_QUEUE:-cpu}
+  # The bundle signing key, one for the API and every worker (docs/bundle-format.md). Create it once
+  # with `fleetcast new-signing-key secrets/signing-key.pem`; compose refuses to start without it.
+  FLEETCAST_SIGNING_KEY_FILE: /run/secrets/signing_key
 
 # The CPU image, used by migrate, api and worker. Each of them carries the same build so
 # any one can be started on its own; BuildKit's cache makes the repeats free.
@@ -127,6 +130,7 @@ services:
     <<: *fleetcast-app
     restart: unless-stopped
     command: ["fleetcast", "serve", "--no-worker", "--host", "0.0.0.0", "--port", "8000"]
+    secrets: [signing_key]
     ports:
       - "${FLEETCAST_API_PORT:-8000}:8000"
     depends_on: *fleetcast-depends
@@ -145,6 +149,7 @@ services:
     <<: *fleetcast-app
     restart: unless-stopped
     command: ["fleetcast", "worker", "--queues", "cpu"]
+    secrets: [signing_key]
     depends_on: *fleetcast-depends
     # Celery finishes the task in hand on SIGTERM; give it a moment before SIGKILL.
     stop_grace_period: 60s
@@ -164,6 +169,7 @@ services:
         TORCH_INDEX_URL: ${FLEETCAST_GPU_TORCH_INDEX_URL:-https://download.pytorch.org/whl/cu126}
     restart: unless-stopped
     command: ["fleetcast", "worker", "--queues", "gpu"]
+    secrets: [signing_key]
     depends_on: *fleetcast-depends
     stop_grace_period: 60s
     deploy:
@@ -174,6 +180,10 @@ services:
             - driver: nvidia
               count: all
               capabilities: [gpu]
+
+secrets:
+  signing_key:
+    file: ${FLEETCAST_SIGNING_KEY_SECRET:-./secrets/signing-key.pem}
 
 volumes:
   postgres-data:

@@ -16,7 +16,7 @@ def create_app() -> FastAPI:
     app = FastAPI(title="Fleetcast API", version="1", description=DESCRIPTION)
     install_error_handlers(app)
     for module in (health, areas, maps, logs, bundles):
-        for name in ("router", "upload_router", "area_router"):
+        for name in ("router", "upload_router", "area_router", "keys_router"):
             if hasattr(module, name):
                 app.include_router(getattr(module, name))
     app.include_router(jobs.area_router)

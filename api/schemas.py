@@ -125,6 +125,16 @@ class BundlePublic(BaseModel):
     archive_url: str
     report_url: str
     manifest: dict[str, Any]
+    manifest_signature: dict[str, str] | None = Field(
+        None, description="Ed25519 signature of the canonical manifest (the archive's manifest.sig)")
+    latest: dict[str, Any] | None = Field(
+        None, description="On /latest only: the signed, short-lived {area, version, sha256, expires} document")
+
+
+class SigningKeyPublic(BaseModel):
+    key_id: str
+    algorithm: str
+    public_key_pem: str
 
 
 class Health(BaseModel):

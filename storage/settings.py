@@ -10,7 +10,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import model_validator
+from pydantic import SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -44,6 +44,13 @@ class Settings(BaseSettings):
 
     bootstrap_admin_key_file: Path | None = None
 
+    # Bundle signing (docs/bundle-format.md): an Ed25519 private key as PEM text (a secret), or a PEM
+    # file; without either, one is generated on first start into <home_dir>/signing-key.pem.
+    signing_key_pem: SecretStr | None = None
+    signing_key_file: Path | None = None
+    bundle_lifetime_days: int = 90  # a manifest's `expires`: a vehicle refuses it after this
+    latest_lifetime_s: int = 3600  # the signed "latest" document's lifetime (freeze-attack bound)
+
     @model_validator(mode="after")
     def _embedded_defaults(self) -> Settings:
         home = self.home_dir.resolve()
@@ -57,6 +64,8 @@ class Settings(BaseSettings):
             self.storage_dir = home / "storage"
         if self.bootstrap_admin_key_file is None:
             self.bootstrap_admin_key_file = home / "admin-key.txt"
+        if self.signing_key_file is None:
+            self.signing_key_file = home / "signing-key.pem"
         return self
 
     @property

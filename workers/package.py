@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import tempfile
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,8 @@ from core.trajectory.cost import APOLLO_DEFAULT
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle
+from storage.settings import get_settings
+from storage.signing import signature_blob_key, signing_key
 from workers.model_stages import eval_key, models_key
 from workers.model_store import load_models
 from workers.progress import JobCancelled
@@ -101,7 +103,9 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     for _attempt in range(5):
         with session_scope() as s:
             version = repo.next_bundle_version(s, ctx.area_id)
-        created = datetime.now(UTC).isoformat()
+        now = datetime.now(UTC)
+        created = now.isoformat()
+        expires = (now + timedelta(days=get_settings().bundle_lifetime_days)).isoformat()
         report = _report(ctx, version, created)
         files: dict[str, bytes] = {}
         entries: dict[str, Any] = {}
@@ -117,7 +121,8 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                                  "consumes": list(model.consumes), "artifacts": artifacts,
                                  "signature": model.params.get("signature")}
             manifest = {
-                "area": ctx.area_name, "version": version, "created": created, "code_version": code_version,
+                "area": ctx.area_name, "version": version, "created": created, "expires": expires,
+                "code_version": code_version,
                 "job_id": ctx.job_id,
                 "training_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.train_logs],
                 "eval_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.eval_logs],
@@ -125,12 +130,16 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                 "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
             }
             archive = Path(tmp) / "bundle.tar"
-            manifest = write_bundle(archive, manifest, files, report)
+            key = signing_key()
+            manifest = write_bundle(archive, manifest, files, report, signing_key=key)
             sha, size = sha256_file(archive), archive.stat().st_size
             # Keyed by content: a racing twin of this task can never overwrite the archive a row points at.
             archive_key = f"bundles/{ctx.area_id}/{sha}.tar"
             report_key = f"bundles/{ctx.area_id}/{sha}.report.json"
             ctx.blobs.put_bytes(report_key, canonical_json(report))
+            # The manifest's signature beside the archive, for the API's latest endpoint (Ed25519 is
+            # deterministic: these are the bytes of the archive's manifest.sig).
+            ctx.blobs.put_bytes(signature_blob_key(archive_key), canonical_json(key.sign(canonical_json(manifest))))
             ctx.blobs.put_file(archive_key, archive)
         try:
             with session_scope() as s:
@@ -143,10 +152,10 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                     raise JobCancelled("job was cancelled before its bundle was published", job=ctx.job_id)
                 return archive_key, {"bundle_id": row.id, "version": version, "sha256": sha}
         except JobCancelled:
-            _discard(ctx, archive_key, report_key)
+            _discard(ctx, archive_key, report_key, signature_blob_key(archive_key))
             raise
         except IntegrityError:
-            _discard(ctx, archive_key, report_key)
+            _discard(ctx, archive_key, report_key, signature_blob_key(archive_key))
             with session_scope() as s:
                 existing = repo.bundle_for_job(s, ctx.job_id)
                 if existing is not None:  # a redelivered twin of this task finished first

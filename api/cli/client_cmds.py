@@ -86,18 +86,64 @@ def status(job_id: str = typer.Argument(...), url: str | None = URL, key: str | 
         raise typer.Exit(1)
 
 
-def pull(area: str = typer.Argument(...), out: Path = typer.Option(Path("."), help="Directory"),
+def pull(area: str = typer.Argument(...), out: Path = typer.Option(Path("."), help="Directory for the archive"),
+         install: Path | None = typer.Option(None, help="Verify and install into this directory (a vehicle)"),
+         pubkey: list[Path] = typer.Option([], help="Trusted public key PEM file(s); required with --install"),
          url: str | None = URL, key: str | None = KEY) -> None:
-    """Download the area's latest bundle (verified against its manifest)."""
+    """Download the area's latest bundle (hashes verified); with --install, verify its signature, expiry,
+    area and version against the trusted keys and install it atomically."""
     from core.bundles.archive import read_verified_bundle
 
     c = client(url, key)
+    if install is not None:
+        from api.cli.install import install_latest
+        from core.bundles.signing import TrustedKey, VerificationError
+
+        if not pubkey:
+            raise typer.BadParameter("--install needs at least one --pubkey", param_hint="--pubkey")
+        trusted = [TrustedKey.from_pem(p.read_bytes()) for p in pubkey]
+        try:
+            done = install_latest(c, area, trusted, install)
+        except VerificationError as e:
+            console.print(f"[red]refused[/red]: {e.message} ({e.reason}); nothing was installed")
+            raise typer.Exit(2) from e
+        state = "installed" if done.changed else "already installed"
+        console.print(f"bundle v{done.version} of {area} {state} at {done.path} (signature, expiry, area, version "
+                      f"and every file's length and sha256 verified)")
+        return
     meta = c.latest_bundle(area)
     out.mkdir(parents=True, exist_ok=True)
     path = c.download_bundle(meta["id"], out / f"{area}-v{meta['version']}.tar", meta["sha256"])
     manifest, _ = read_verified_bundle(path)
     console.print(f"bundle v{manifest['version']} of {area} → {path} (sha256 {meta['sha256'][:16]}…, "
                   f"{len(manifest['models'])} models, hashes verified)")
+
+
+def new_signing_key(out: Path = typer.Argument(..., help="Where to write the private key (PEM)")) -> None:
+    """Generate a bundle signing key for a deployment (docker-compose's `signing_key` secret)."""
+    import os
+
+    from core.bundles.signing import SigningKey
+
+    key = SigningKey.generate()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(out, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        raise typer.BadParameter(f"{out} exists; a signing key is never overwritten", param_hint="OUT") from None
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(key.private_pem())
+    console.print(f"signing key {key.key_id} written to {out} (owner-only); keep it secret and backed up")
+
+
+def signing_keys(out: Path | None = typer.Option(None, help="Write the PEM here"),
+                 url: str | None = URL, key: str | None = KEY) -> None:
+    """Print the service's bundle-signing public key(s), to provision vehicles."""
+    keys = client(url, key).get("/v1/signing-keys")
+    for k in keys:
+        console.print(f"key {k['key_id']} ({k['algorithm']}):\n{k['public_key_pem']}")
+    if out is not None and keys:
+        out.write_text(keys[0]["public_key_pem"])
 
 
 def report(area: str = typer.Argument(...), as_json: bool = typer.Option(False, "--json"),

@@ -64,7 +64,9 @@ def demo(
     out: Path = typer.Option(Path("demo-bundle"), help="Where the pulled bundle goes"),
 ) -> None:
     """Run the main job end to end on the embedded setup and print the metric report."""
+    from api.cli.install import install_latest
     from core.bundles.archive import read_verified_bundle
+    from core.bundles.signing import TrustedKey
     from core.sim import generate_demo_area
 
     settings = get_settings()
@@ -100,12 +102,18 @@ def demo(
         job = follow(c, job["id"])
         if job["state"] != "succeeded":
             raise typer.Exit(1)
-        console.rule("[bold]5. Pulling the bundle")
+        console.rule("[bold]5. Pulling the bundle, as a vehicle does")
         meta = c.latest_bundle(DEMO_AREA)
         out.mkdir(parents=True, exist_ok=True)
         path = c.download_bundle(meta["id"], out / f"{DEMO_AREA}-v{meta['version']}.tar", meta["sha256"])
         manifest, files = read_verified_bundle(path)
         console.print(f"{path}: version {manifest['version']}, files {sorted(files)}; every sha256 verified")
+        trusted = [TrustedKey.from_pem(k["public_key_pem"]) for k in c.get("/v1/signing-keys")]
+        installed = install_latest(c, DEMO_AREA, trusted, out / "vehicle")
+        console.print(f"installed v{installed.version} at {installed.path}: signature (key {trusted[0].key_id}), "
+                      "expiry, area, version and every file checked first")
+        cost = manifest["trajectory_cost"]
+        console.print(f"trajectory cost weights in the bundle ({cost['source']}): {cost['weights']}")
         console.rule("[bold]6. Metric report")
         print_report(c.report(meta["id"]))
     finally:

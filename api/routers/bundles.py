@@ -3,28 +3,37 @@
 from __future__ import annotations
 
 import json
+from datetime import UTC, datetime, timedelta
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Request, Response
 from fastapi.responses import StreamingResponse
 
-from api.deps import Principal, PrincipalDep, SessionDep, visible_area
+from api.deps import Principal, PrincipalDep, SessionDep, SettingsDep, visible_area
 from api.errors import not_found
-from api.schemas import BundlePublic
+from api.schemas import BundlePublic, SigningKeyPublic
+from core.bundles.signing import ALGORITHM
+from core.bundles.verify import signed_latest
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.models import Bundle
+from storage.signing import signature_blob_key, signing_key
 
 area_router = APIRouter(prefix="/v1/areas/{area}/bundles", tags=["bundles"])
 router = APIRouter(prefix="/v1/bundles", tags=["bundles"])
+keys_router = APIRouter(prefix="/v1/signing-keys", tags=["bundles"])
 
 
-def _public(request: Request, bundle: Bundle, area_name: str) -> BundlePublic:
+def _public(request: Request, bundle: Bundle, area_name: str, latest: dict | None = None) -> BundlePublic:
+    blobs = get_blob_store()
+    sig_key = signature_blob_key(bundle.archive_key)
+    signature = json.loads(blobs.get_bytes(sig_key)) if blobs.exists(sig_key) else None
     return BundlePublic(
         id=bundle.id, area=area_name, version=bundle.version, job_id=bundle.job_id, sha256=bundle.sha256,
         size_bytes=bundle.size_bytes, created_at=bundle.created_at, manifest=bundle.manifest,
         archive_url=str(request.url_for("bundle_archive", bundle_id=bundle.id)),
         report_url=str(request.url_for("bundle_report", bundle_id=bundle.id)),
+        manifest_signature=signature, latest=latest,
     )
 
 
@@ -48,7 +57,7 @@ def list_bundles(area: str, request: Request, session: SessionDep, principal: Pr
                  responses={304: {"description": "The caller's bundle (If-None-Match) is still the latest"}})
 def latest_bundle(
     area: str, request: Request, response: Response, session: SessionDep, principal: PrincipalDep,
-    if_none_match: Annotated[str | None, Header()] = None,
+    settings: SettingsDep, if_none_match: Annotated[str | None, Header()] = None,
 ) -> BundlePublic | Response:
     row_area = visible_area(session, principal, area)
     bundle = repo.latest_bundle(session, row_area.id)
@@ -58,7 +67,11 @@ def latest_bundle(
     if if_none_match and _matches(if_none_match, etag):
         return Response(status_code=304, headers={"ETag": etag})
     response.headers["ETag"] = etag
-    return _public(request, bundle, row_area.name)
+    # Signed per request and short-lived: a replayed old answer cannot hold a vehicle on an old bundle
+    # for longer than latest_lifetime_s (core/bundles/verify.py).
+    latest = signed_latest(signing_key(), row_area.name, bundle.version, bundle.sha256, datetime.now(UTC),
+                           timedelta(seconds=settings.latest_lifetime_s))
+    return _public(request, bundle, row_area.name, latest)
 
 
 def _visible_bundle(session, principal: Principal, bundle_id: str) -> tuple[Bundle, str]:  # noqa: ANN001
@@ -67,6 +80,13 @@ def _visible_bundle(session, principal: Principal, bundle_id: str) -> tuple[Bund
     if bundle is None or area is None or not principal.sees(area.name):
         raise not_found("bundle", bundle_id)
     return bundle, area.name
+
+
+@keys_router.get("", response_model=list[SigningKeyPublic])
+def signing_keys(principal: PrincipalDep) -> list[SigningKeyPublic]:
+    """The public keys bundles are signed with, to provision vehicles (`fleetcast pull --pubkey`)."""
+    key = signing_key()
+    return [SigningKeyPublic(key_id=key.key_id, algorithm=ALGORITHM, public_key_pem=key.trusted.pem())]
 
 
 @router.get("/{bundle_id}/archive", name="bundle_archive", response_class=StreamingResponse,

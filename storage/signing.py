@@ -1,0 +1,51 @@
+"""The service's bundle signing key: from the settings (a secret or a file), or generated on first start.
+
+Generation is race-free: the API and the embedded worker may both start first, so the key is written
+to a temporary file and published with a hard link, which fails if the other process got there first;
+the loser then loads the winner's key. The file is readable by its owner only.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+from core.bundles.signing import SigningKey
+from storage.settings import Settings, get_settings
+
+
+def signature_blob_key(archive_key: str) -> str:
+    """Blob key of the manifest signature stored beside the bundle archive at `archive_key`."""
+    return archive_key.removesuffix(".tar") + ".sig.json"
+
+
+def signing_key(settings: Settings | None = None) -> SigningKey:
+    settings = settings or get_settings()
+    if settings.signing_key_pem is not None:
+        return _from_pem(settings.signing_key_pem.get_secret_value().encode())
+    return _from_file(Path(settings.signing_key_file))
+
+
+@lru_cache(maxsize=4)
+def _from_pem(pem: bytes) -> SigningKey:
+    return SigningKey.from_pem(pem)
+
+
+@lru_cache(maxsize=4)
+def _from_file(path: Path) -> SigningKey:
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".signing-key-", dir=path.parent)
+        try:
+            os.fchmod(fd, 0o600)
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(SigningKey.generate().private_pem())
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                pass  # another process published its key first: use that one
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+    return SigningKey.from_pem(path.read_bytes())
