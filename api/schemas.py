@@ -129,6 +129,28 @@ class BundlePublic(BaseModel):
         None, description="Ed25519 signature of the canonical manifest (the archive's manifest.sig)")
     latest: dict[str, Any] | None = Field(
         None, description="On /latest only: the signed, short-lived {area, version, sha256, expires} document")
+    channel: str = Field("candidate", description="stable if it is the area's stable bundle, else candidate")
+    promotion: dict[str, Any] | None = Field(None, description="The latest channel event about this bundle")
+
+
+class ChannelEventPublic(BaseModel):
+    seq: int
+    bundle_id: str
+    version: int
+    channel: str
+    action: str
+    reason: str
+    actor: str
+    at: datetime
+
+
+class PromoteRequest(BaseModel):
+    reason: str = Field(..., min_length=1, max_length=2000, description="Why, for the channel history")
+
+
+class RollbackRequest(BaseModel):
+    bundle_id: str | None = Field(None, description="Default: the bundle that was stable before the current one")
+    reason: str = Field(..., min_length=1, max_length=2000)
 
 
 class SigningKeyPublic(BaseModel):

@@ -163,6 +163,24 @@ class Bundle(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
+class BundleChannelEvent(Base):
+    """Append-only history of the release channels: every new bundle gets a `candidate` event; a
+    promotion (automatic or by an admin) or a rollback gets a `stable` event naming the bundle that is
+    stable from then on. The area's stable bundle is the one of its latest `stable` event."""
+
+    __tablename__ = "bundle_channel_events"
+
+    seq: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    area_id: Mapped[str] = mapped_column(ForeignKey("areas.id"), index=True)
+    bundle_id: Mapped[str] = mapped_column(ForeignKey("bundles.id"))
+    channel: Mapped[str] = mapped_column(String(16))  # candidate | stable
+    # published | auto_promoted | kept_candidate | promoted | rolled_back
+    action: Mapped[str] = mapped_column(String(32))
+    reason: Mapped[str] = mapped_column(Text, default="")
+    actor: Mapped[str] = mapped_column(String(64), default="system")  # "system" or the admin key's id
+    at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
 class ApiKey(Base):
     __tablename__ = "api_keys"
 

@@ -8,7 +8,17 @@ from typing import Any
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
-from storage.models import Area, Bundle, DriveLogRecord, Job, JobStage, JobStagePart, MapVersion, utcnow
+from storage.models import (
+    Area,
+    Bundle,
+    BundleChannelEvent,
+    DriveLogRecord,
+    Job,
+    JobStage,
+    JobStagePart,
+    MapVersion,
+    utcnow,
+)
 
 
 # Areas
@@ -263,3 +273,31 @@ def fail_interrupted_jobs(session: Session, reason: str) -> int:
         set_job_state(session, st.job_id, "failed", reason=f"stage {st.name} failed: {reason}",
                       only_from=("queued", "running"))
     return len({st.job_id for st in stages})
+
+
+def record_channel_event(session: Session, area_id: str, bundle_id: str, channel: str, action: str, reason: str,
+                         actor: str = "system") -> BundleChannelEvent:
+    event = BundleChannelEvent(area_id=area_id, bundle_id=bundle_id, channel=channel, action=action, reason=reason,
+                               actor=actor)
+    session.add(event)
+    session.flush()
+    return event
+
+
+def stable_bundle(session: Session, area_id: str) -> Bundle | None:
+    """The bundle of the area's latest `stable` event, or None before the first promotion."""
+    event = session.scalar(select(BundleChannelEvent).where(
+        BundleChannelEvent.area_id == area_id, BundleChannelEvent.channel == "stable")
+        .order_by(BundleChannelEvent.seq.desc()).limit(1))
+    return None if event is None else session.get(Bundle, event.bundle_id)
+
+
+def channel_history(session: Session, area_id: str) -> list[BundleChannelEvent]:
+    return list(session.scalars(select(BundleChannelEvent).where(BundleChannelEvent.area_id == area_id)
+                                .order_by(BundleChannelEvent.seq)))
+
+
+def promotion_of(session: Session, bundle_id: str) -> BundleChannelEvent | None:
+    """The latest event about this bundle: why it is (or is not) stable."""
+    return session.scalar(select(BundleChannelEvent).where(BundleChannelEvent.bundle_id == bundle_id)
+                          .order_by(BundleChannelEvent.seq.desc()).limit(1))

@@ -11,11 +11,13 @@ from core.labels.lane_geometry import lane_geometry
 from core.models.base import PredictionModel
 from core.pipeline import indirect, steps
 from core.pipeline.config import config_hash
+from storage import repositories as repo
 from storage.blobs import BlobStore
+from storage.db import session_scope
 from workers.model_store import load_models, save_models
 from workers.stages import StageContext, _drive_log, area_map
 from workers.training_data import job_rows
-from workers.warm_start import source_models
+from workers.warm_start import models_from_archive, source_models
 
 
 def models_key(ctx: StageContext, stage: str) -> str:
@@ -92,27 +94,52 @@ def _half(progress, index: int):  # noqa: ANN001, ANN202 - the stage's progress 
     return lambda f, counters: progress(0.5 * (index + f), counters)
 
 
+def stable_key(ctx: StageContext, stable_bundle_id: str) -> str:
+    """Where the area's stable bundle, evaluated on this job's held-out rows, is kept."""
+    return f"reports/stable/{config_hash('stable', eval_key(ctx), stable_bundle_id)}.json"
+
+
 def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     key = eval_key(ctx)
-    if ctx.blobs.exists(key):
+    stable = _stable_bundle(ctx)
+    need_stable = stable is not None and not ctx.blobs.exists(stable_key(ctx, stable[0]))
+    if ctx.blobs.exists(key) and not need_stable:
         return key, {"reused": True}
     models, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
     source = source_models(ctx)
-    data = job_rows(ctx, ctx.eval_logs, training=False, models={**models, **(source or {})})
-    metrics = steps.evaluate_models(ctx.cfg, models, data, _half(ctx.progress, 0))
-    cost = tuned.get("tuning", {}).get("trajectory_cost", {})
-    amap = area_map(ctx)
-    if amap is not None and "weights" in cost:
-        metrics.update(indirect.evaluate_generation(ctx.cfg, models, data, lane_geometry(amap.index),
-                                                    indirect.weights_from_tuning(cost), _half(ctx.progress, 1),
-                                                    _logs(ctx, ctx.eval_logs)))
-    doc: dict[str, Any] = {"metrics": metrics, "windows": int(len(data))}
-    if source:
-        # The source area's bundle, unchanged, on this area's held-out rows: what adaptation gains.
-        doc["zero_shot"] = {"bundle_id": ctx.spec["warm_start_bundle_id"],
-                            "metrics": steps.evaluate_models(ctx.cfg, _comparable(source, models), data)}
-    ctx.blobs.put_bytes(key, json.dumps(doc).encode())
-    return key, {"windows": int(len(data)), "models_evaluated": len(models)}
+    stable_models = models_from_archive(ctx.blobs, stable[1]) if stable is not None else None
+    data = job_rows(ctx, ctx.eval_logs, training=False,
+                    models={**models, **(source or {}), **(stable_models or {})})
+    if not ctx.blobs.exists(key):
+        metrics = steps.evaluate_models(ctx.cfg, models, data, _half(ctx.progress, 0))
+        cost = tuned.get("tuning", {}).get("trajectory_cost", {})
+        amap = area_map(ctx)
+        if amap is not None and "weights" in cost:
+            metrics.update(indirect.evaluate_generation(ctx.cfg, models, data, lane_geometry(amap.index),
+                                                        indirect.weights_from_tuning(cost), _half(ctx.progress, 1),
+                                                        _logs(ctx, ctx.eval_logs)))
+        doc: dict[str, Any] = {"metrics": metrics, "windows": int(len(data))}
+        if source:
+            # The source area's bundle, unchanged, on this area's held-out rows: what adaptation gains.
+            doc["zero_shot"] = {"bundle_id": ctx.spec["warm_start_bundle_id"],
+                                "metrics": steps.evaluate_models(ctx.cfg, _comparable(source, models), data)}
+        ctx.blobs.put_bytes(key, json.dumps(doc).encode())
+    if stable is not None and stable_models is not None:
+        # The stable bundle's models on the same rows: what promotion compares this job's bundle with.
+        comparison = {"bundle_id": stable[0], "version": stable[2],
+                      "metrics": steps.evaluate_models(ctx.cfg, _comparable(stable_models, models), data)}
+        ctx.blobs.put_bytes(stable_key(ctx, stable[0]), json.dumps(comparison).encode())
+    return key, {"windows": int(len(data)), "models_evaluated": len(models),
+                 "stable_compared": stable[2] if stable is not None else None}
+
+
+def _stable_bundle(ctx: StageContext) -> tuple[str, str, int] | None:
+    """(id, archive key, version) of the area's stable bundle, or None (none yet, or it is this job's)."""
+    with session_scope() as s:
+        row = repo.stable_bundle(s, ctx.area_id)
+        if row is None or row.job_id == ctx.job_id:
+            return None
+        return row.id, row.archive_key, row.version
 
 
 def _comparable(source: dict[str, PredictionModel], models: dict[str, PredictionModel]) -> dict[str, PredictionModel]:

@@ -13,6 +13,7 @@ from sqlalchemy.exc import IntegrityError
 from core import __version__ as code_version
 from core.bundles.archive import canonical_json, sha256_file, write_bundle
 from core.errors import BundleError
+from core.evaluation.promotion import compare
 from core.labels import label_statistics
 from core.trajectory.cost import APOLLO_DEFAULT
 from storage import repositories as repo
@@ -20,7 +21,7 @@ from storage.db import session_scope
 from storage.models import Bundle
 from storage.settings import get_settings
 from storage.signing import signature_blob_key, signing_key
-from workers.model_stages import eval_key, models_key
+from workers.model_stages import eval_key, models_key, stable_key
 from workers.model_store import load_models
 from workers.progress import JobCancelled
 from workers.stages import StageContext, scene_tables
@@ -55,6 +56,25 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "tuning": tuned.get("tuning", {}),
         "config": ctx.cfg.as_dict(),
     }
+
+
+def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
+    """Whether this bundle replaces the area's stable one (core/evaluation/promotion.py)."""
+    with session_scope() as s:
+        stable = repo.stable_bundle(s, ctx.area_id)
+        stable_ref = None if stable is None else (stable.id, stable.version)
+    if stable_ref is None:
+        return {"promote": True, "reason": "the first bundle of the area", "stable_bundle_id": None}
+    key = stable_key(ctx, stable_ref[0])
+    if not ctx.blobs.exists(key):
+        return {"promote": False, "stable_bundle_id": stable_ref[0],
+                "reason": f"v{stable_ref[1]} became stable after this job was evaluated, so the two were not "
+                          "compared on the same rows: promote by hand or retry the job's evaluate stage"}
+    comparison = json.loads(ctx.blobs.get_bytes(key))
+    decision = compare(report["metrics"], comparison["metrics"], ctx.cfg.promotion)
+    return {"promote": decision.promote, "reason": decision.reason, "comparisons": decision.compared,
+            "stable_bundle_id": stable_ref[0], "stable_version": stable_ref[1],
+            "stable_metrics": comparison["metrics"]}
 
 
 def _label_report(ctx: StageContext) -> dict[str, Any]:
@@ -107,6 +127,8 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         created = now.isoformat()
         expires = (now + timedelta(days=get_settings().bundle_lifetime_days)).isoformat()
         report = _report(ctx, version, created)
+        promotion = _promotion(ctx, report)
+        report["promotion"] = promotion
         files: dict[str, bytes] = {}
         entries: dict[str, Any] = {}
         with tempfile.TemporaryDirectory() as tmp:
@@ -150,6 +172,13 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                 # Publishing and the job check are one transaction: a job cancelled meanwhile gets no bundle.
                 if not repo.set_job_bundle(s, ctx.job_id, ctx.run, row.id):
                     raise JobCancelled("job was cancelled before its bundle was published", job=ctx.job_id)
+                # Every bundle is a candidate; it becomes stable only if it is no worse than the stable one.
+                repo.record_channel_event(s, ctx.area_id, row.id, "candidate", "published", "new bundle")
+                if promotion["promote"]:
+                    repo.record_channel_event(s, ctx.area_id, row.id, "stable", "auto_promoted", promotion["reason"])
+                else:
+                    repo.record_channel_event(s, ctx.area_id, row.id, "candidate", "kept_candidate",
+                                              promotion["reason"])
                 return archive_key, {"bundle_id": row.id, "version": version, "sha256": sha}
         except JobCancelled:
             _discard(ctx, archive_key, report_key, signature_blob_key(archive_key))

@@ -10,6 +10,7 @@ from pathlib import Path
 from core.bundles.archive import read_verified_bundle
 from core.errors import ConfigError
 from core.models.base import PredictionModel
+from storage.blobs import BlobStore
 from storage.db import session_scope
 from storage.models import Bundle
 from workers.model_store import load_model_document
@@ -25,9 +26,14 @@ def source_models(ctx: StageContext) -> dict[str, PredictionModel] | None:
         if row is None:
             raise ConfigError("warm-start bundle no longer exists", bundle=bundle_id, job=ctx.job_id)
         key = row.archive_key
+    return models_from_archive(ctx.blobs, key)
+
+
+def models_from_archive(blobs: BlobStore, archive_key: str) -> dict[str, PredictionModel]:
+    """The models of the bundle archive stored at `archive_key`, after checking its hashes."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bundle.tar"
-        path.write_bytes(ctx.blobs.get_bytes(key))
+        path.write_bytes(blobs.get_bytes(archive_key))
         manifest, files = read_verified_bundle(path)
     return models_from_bundle(manifest, files)
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import json
 from datetime import UTC, datetime, timedelta
-from typing import Annotated
+from typing import Annotated, Literal
 
-from fastapi import APIRouter, Header, Request, Response
+from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.responses import StreamingResponse
 
 from api.deps import Principal, PrincipalDep, SessionDep, SettingsDep, visible_area
-from api.errors import not_found
-from api.schemas import BundlePublic, SigningKeyPublic
+from api.errors import ApiError, not_found
+from api.schemas import BundlePublic, ChannelEventPublic, PromoteRequest, RollbackRequest, SigningKeyPublic
 from core.bundles.signing import ALGORITHM
 from core.bundles.verify import signed_latest
 from storage import repositories as repo
@@ -24,8 +24,16 @@ router = APIRouter(prefix="/v1/bundles", tags=["bundles"])
 keys_router = APIRouter(prefix="/v1/signing-keys", tags=["bundles"])
 
 
-def _public(request: Request, bundle: Bundle, area_name: str, latest: dict | None = None) -> BundlePublic:
+def _public(request: Request, bundle: Bundle, area_name: str, latest: dict | None = None,
+            session=None) -> BundlePublic:  # noqa: ANN001 - the request's Session
     blobs = get_blob_store()
+    channel, promotion = "candidate", None
+    if session is not None:
+        stable = repo.stable_bundle(session, bundle.area_id)
+        channel = "stable" if stable is not None and stable.id == bundle.id else "candidate"
+        event = repo.promotion_of(session, bundle.id)
+        promotion = None if event is None else {"action": event.action, "reason": event.reason,
+                                                "actor": event.actor, "at": event.at.isoformat()}
     sig_key = signature_blob_key(bundle.archive_key)
     signature = json.loads(blobs.get_bytes(sig_key)) if blobs.exists(sig_key) else None
     return BundlePublic(
@@ -33,7 +41,7 @@ def _public(request: Request, bundle: Bundle, area_name: str, latest: dict | Non
         size_bytes=bundle.size_bytes, created_at=bundle.created_at, manifest=bundle.manifest,
         archive_url=str(request.url_for("bundle_archive", bundle_id=bundle.id)),
         report_url=str(request.url_for("bundle_report", bundle_id=bundle.id)),
-        manifest_signature=signature, latest=latest,
+        manifest_signature=signature, latest=latest, channel=channel, promotion=promotion,
     )
 
 
@@ -50,7 +58,7 @@ def _matches(if_none_match: str, etag: str) -> bool:
 @area_router.get("", response_model=list[BundlePublic])
 def list_bundles(area: str, request: Request, session: SessionDep, principal: PrincipalDep) -> list[BundlePublic]:
     row_area = visible_area(session, principal, area)
-    return [_public(request, b, row_area.name) for b in repo.list_bundles(session, row_area.id)]
+    return [_public(request, b, row_area.name, session=session) for b in repo.list_bundles(session, row_area.id)]
 
 
 @area_router.get("/latest", response_model=BundlePublic,
@@ -58,11 +66,14 @@ def list_bundles(area: str, request: Request, session: SessionDep, principal: Pr
 def latest_bundle(
     area: str, request: Request, response: Response, session: SessionDep, principal: PrincipalDep,
     settings: SettingsDep, if_none_match: Annotated[str | None, Header()] = None,
+    channel: Annotated[Literal["stable", "candidate"], Query(
+        description="stable (default): what vehicles run; candidate: the newest bundle, promoted or not")] = "stable",
 ) -> BundlePublic | Response:
     row_area = visible_area(session, principal, area)
-    bundle = repo.latest_bundle(session, row_area.id)
+    pick = repo.stable_bundle if channel == "stable" else repo.latest_bundle
+    bundle = pick(session, row_area.id)
     if bundle is None:
-        raise not_found("bundle of area", area)
+        raise not_found(f"{channel} bundle of area", area)
     etag = _etag(bundle)
     if if_none_match and _matches(if_none_match, etag):
         return Response(status_code=304, headers={"ETag": etag})
@@ -71,7 +82,7 @@ def latest_bundle(
     # for longer than latest_lifetime_s (core/bundles/verify.py).
     latest = signed_latest(signing_key(), row_area.name, bundle.version, bundle.sha256, datetime.now(UTC),
                            timedelta(seconds=settings.latest_lifetime_s))
-    return _public(request, bundle, row_area.name, latest)
+    return _public(request, bundle, row_area.name, latest, session)
 
 
 def _visible_bundle(session, principal: Principal, bundle_id: str) -> tuple[Bundle, str]:  # noqa: ANN001
@@ -80,6 +91,50 @@ def _visible_bundle(session, principal: Principal, bundle_id: str) -> tuple[Bund
     if bundle is None or area is None or not principal.sees(area.name):
         raise not_found("bundle", bundle_id)
     return bundle, area.name
+
+
+@area_router.get("/channels", response_model=list[ChannelEventPublic])
+def channel_history(area: str, session: SessionDep, principal: PrincipalDep) -> list[ChannelEventPublic]:
+    """Append-only: which bundle was published, promoted, kept as a candidate or rolled back, when and why."""
+    row_area = visible_area(session, principal, area)
+    versions = {b.id: b.version for b in repo.list_bundles(session, row_area.id)}
+    return [ChannelEventPublic(seq=e.seq, bundle_id=e.bundle_id, version=versions[e.bundle_id], channel=e.channel,
+                               action=e.action, reason=e.reason, actor=e.actor, at=e.at)
+            for e in repo.channel_history(session, row_area.id)]
+
+
+@area_router.post("/{bundle_id}/promote", response_model=BundlePublic)
+def promote(area: str, bundle_id: str, body: PromoteRequest, request: Request, session: SessionDep,
+            principal: PrincipalDep) -> BundlePublic:
+    """Make a bundle of the area stable by hand (admin), whatever the automatic comparison said."""
+    principal.require("admin")
+    row_area = visible_area(session, principal, area)
+    bundle = repo.bundle_by_id(session, bundle_id)
+    if bundle is None or bundle.area_id != row_area.id:
+        raise not_found("bundle", bundle_id)
+    repo.record_channel_event(session, row_area.id, bundle.id, "stable", "promoted", body.reason, principal.key_id)
+    return _public(request, bundle, row_area.name, session=session)
+
+
+@area_router.post("/rollback", response_model=BundlePublic)
+def rollback(area: str, body: RollbackRequest, request: Request, session: SessionDep,
+             principal: PrincipalDep) -> BundlePublic:
+    """Make an earlier bundle stable again (admin); by default the one stable before the current one."""
+    principal.require("admin")
+    row_area = visible_area(session, principal, area)
+    current = repo.stable_bundle(session, row_area.id)
+    if body.bundle_id is not None:
+        target = repo.bundle_by_id(session, body.bundle_id)
+        if target is None or target.area_id != row_area.id:
+            raise not_found("bundle", body.bundle_id)
+    else:
+        stables = [e.bundle_id for e in repo.channel_history(session, row_area.id) if e.channel == "stable"]
+        earlier = [b for b in stables if current is None or b != current.id]
+        if not earlier:
+            raise ApiError(409, "nothing_to_roll_back_to", f"area {area} has no earlier stable bundle")
+        target = repo.bundle_by_id(session, earlier[-1])
+    repo.record_channel_event(session, row_area.id, target.id, "stable", "rolled_back", body.reason, principal.key_id)
+    return _public(request, target, row_area.name, session=session)
 
 
 @keys_router.get("", response_model=list[SigningKeyPublic])
