@@ -249,6 +249,10 @@ def bundle_by_id(session: Session, bundle_id: str) -> Bundle | None:
     return session.get(Bundle, bundle_id)
 
 
+def bundle_by_sha256(session: Session, area_id: str, sha256: str) -> Bundle | None:
+    return session.scalar(select(Bundle).where(Bundle.area_id == area_id, Bundle.sha256 == sha256).limit(1))
+
+
 def list_bundles(session: Session, area_id: str) -> list[Bundle]:
     return list(session.scalars(select(Bundle).where(Bundle.area_id == area_id).order_by(Bundle.version.desc())))
 

@@ -48,6 +48,9 @@ class Settings(BaseSettings):
     # file; without either, one is generated on first start into <home_dir>/signing-key.pem.
     signing_key_pem: SecretStr | None = None
     signing_key_file: Path | None = None
+    # Key rotation records (JSON list, oldest first; `fleetcast rotate-signing-key` writes one), served to
+    # vehicles so that one trusting an old key can follow the chain to the current one.
+    signing_key_rotations_file: Path | None = None
     bundle_lifetime_days: int = 90  # a manifest's `expires`: a vehicle refuses it after this
     latest_lifetime_s: int = 3600  # the signed "latest" document's lifetime (freeze-attack bound)
 

@@ -7,6 +7,7 @@ the loser then loads the winner's key. The file is readable by its owner only.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from functools import lru_cache
@@ -19,6 +20,16 @@ from storage.settings import Settings, get_settings
 def signature_blob_key(archive_key: str) -> str:
     """Blob key of the manifest signature stored beside the bundle archive at `archive_key`."""
     return archive_key.removesuffix(".tar") + ".sig.json"
+
+
+def rotation_records(settings: Settings | None = None) -> list[dict]:
+    """The key rotation records vehicles may need, oldest first (none without a rotations file)."""
+    settings = settings or get_settings()
+    path = settings.signing_key_rotations_file
+    if path is None or not Path(path).exists():
+        return []
+    records = json.loads(Path(path).read_text())
+    return records if isinstance(records, list) else [records]
 
 
 def signing_key(settings: Settings | None = None) -> SigningKey:

@@ -100,13 +100,17 @@ class FleetcastClient:
             return None
         return self._check(resp).json()
 
-    def download_bundle(self, bundle_id: str, out: Path, expected_sha256: str | None = None) -> Path:
-        """Stream the archive to `out`; with `expected_sha256`, a mismatch leaves nothing at `out`."""
+    def download_bundle(self, bundle_id: str, out: Path, expected_sha256: str | None = None,
+                        area: str | None = None) -> Path:
+        """Stream the archive to `out`; with `expected_sha256`, a mismatch leaves nothing at `out`. With
+        `area` and `expected_sha256` the archive is fetched by its hash."""
         import hashlib
 
         tmp = out.with_suffix(out.suffix + ".part")
         digest = hashlib.sha256()
-        with self.http.stream("GET", f"/v1/bundles/{bundle_id}/archive") as resp:
+        path = f"/v1/areas/{area}/bundles/by-sha256/{expected_sha256}" if area and expected_sha256 else \
+            f"/v1/bundles/{bundle_id}/archive"
+        with self.http.stream("GET", path) as resp:
             self._check(resp)
             with open(tmp, "wb") as fh:
                 for block in resp.iter_bytes():

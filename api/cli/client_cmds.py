@@ -136,6 +136,24 @@ def new_signing_key(out: Path = typer.Argument(..., help="Where to write the pri
     console.print(f"signing key {key.key_id} written to {out} (owner-only); keep it secret and backed up")
 
 
+def rotate_signing_key(old: Path = typer.Option(..., help="The current private key (PEM)"),
+                       new: Path = typer.Option(..., help="The next private key (PEM), e.g. from new-signing-key"),
+                       records: Path = typer.Option(
+                           ..., help="Rotation records file (FLEETCAST_SIGNING_KEY_ROTATIONS_FILE)")) -> None:
+    """Append a record, signed by the old key, that introduces the new one to vehicles; then point the
+    service at the new key."""
+    from core.bundles.signing import SigningKey
+
+    old_key, new_key = SigningKey.from_pem(old.read_bytes()), SigningKey.from_pem(new.read_bytes())
+    existing = json.loads(records.read_text()) if records.exists() else []
+    existing.append(old_key.rotate_to(new_key))
+    tmp = records.with_suffix(records.suffix + ".tmp")
+    tmp.write_text(json.dumps(existing, indent=1))
+    tmp.replace(records)
+    console.print(f"rotation {old_key.key_id} → {new_key.key_id} appended to {records}; now set the service's "
+                  "signing key to the new one (vehicles trusting the old key follow the record)")
+
+
 def signing_keys(out: Path | None = typer.Option(None, help="Write the PEM here"),
                  url: str | None = URL, key: str | None = KEY) -> None:
     """Print the service's bundle-signing public key(s), to provision vehicles."""

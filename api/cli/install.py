@@ -14,7 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from api.cli.client import ClientError, FleetcastClient
-from core.bundles.signing import TrustedKey, VerificationError
+from core.bundles.signing import TrustedKey, VerificationError, accept_rotation
 from core.bundles.verify import verify_bundle, verify_latest
 
 CURRENT = "current"
@@ -43,6 +43,7 @@ def install_latest(c: FleetcastClient, area: str, trusted: list[TrustedKey], ins
     now = now or datetime.now(UTC)
     install_dir.mkdir(parents=True, exist_ok=True)
     have = installed_version(install_dir, area)
+    trusted = follow_rotations(c, trusted)
     meta = c.latest_bundle(area)
     latest = verify_latest(meta.get("latest") or {}, trusted, area, None, now)
     if have is not None and latest["version"] == have:
@@ -53,7 +54,7 @@ def install_latest(c: FleetcastClient, area: str, trusted: list[TrustedKey], ins
     download = install_dir / f".download-{uuid.uuid4().hex}.tar"
     try:
         try:
-            c.download_bundle(meta["id"], download, latest["sha256"])
+            c.download_bundle(meta["id"], download, latest["sha256"], area=area)
         except ClientError as e:
             if "sha256" in str(e):
                 raise VerificationError("the archive does not match the sha256 the latest document names",
@@ -64,6 +65,26 @@ def install_latest(c: FleetcastClient, area: str, trusted: list[TrustedKey], ins
         return Installed(latest["version"], _publish(install_dir, latest["version"], files), changed=True)
     finally:
         download.unlink(missing_ok=True)
+
+
+def follow_rotations(c: FleetcastClient, trusted: list[TrustedKey]) -> list[TrustedKey]:
+    """The trusted keys plus every key the server's rotation records introduce through a chain that
+    starts at a trusted key; records that no trusted key signed are ignored."""
+    keys = list(trusted)
+    pending = list(c.get("/v1/signing-keys/rotations"))
+    grew = True
+    while grew:  # records may come in any order: repeat until no record adds a key
+        grew = False
+        for record in list(pending):
+            try:
+                new = accept_rotation(record, keys)
+            except VerificationError:
+                continue
+            pending.remove(record)
+            if all(k.key_id != new.key_id for k in keys):
+                keys.append(new)
+                grew = True
+    return keys
 
 
 def _publish(install_dir: Path, version: int, files: dict[str, bytes]) -> Path:

@@ -17,7 +17,7 @@ from core.bundles.verify import signed_latest
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.models import Bundle
-from storage.signing import signature_blob_key, signing_key
+from storage.signing import rotation_records, signature_blob_key, signing_key
 
 area_router = APIRouter(prefix="/v1/areas/{area}/bundles", tags=["bundles"])
 router = APIRouter(prefix="/v1/bundles", tags=["bundles"])
@@ -144,10 +144,32 @@ def signing_keys(principal: PrincipalDep) -> list[SigningKeyPublic]:
     return [SigningKeyPublic(key_id=key.key_id, algorithm=ALGORITHM, public_key_pem=key.trusted.pem())]
 
 
+@keys_router.get("/rotations")
+def signing_key_rotations(principal: PrincipalDep) -> list[dict]:
+    """Rotation records, oldest first: each introduces a new key and is signed by the one before it."""
+    return rotation_records()
+
+
 @router.get("/{bundle_id}/archive", name="bundle_archive", response_class=StreamingResponse,
             responses={200: {"content": {"application/x-tar": {}}}})
 def bundle_archive(bundle_id: str, session: SessionDep, principal: PrincipalDep) -> StreamingResponse:
     bundle, area_name = _visible_bundle(session, principal, bundle_id)
+    return _stream(bundle, area_name)
+
+
+@area_router.get("/by-sha256/{sha256}", response_class=StreamingResponse,
+                 responses={200: {"content": {"application/x-tar": {}}}})
+def bundle_archive_by_hash(area: str, sha256: str, session: SessionDep, principal: PrincipalDep) -> StreamingResponse:
+    """The archive whose sha256 the signed latest document names: content-addressed, so any cache or
+    mirror can serve it and the vehicle checks what it got."""
+    row_area = visible_area(session, principal, area)
+    bundle = repo.bundle_by_sha256(session, row_area.id, sha256.lower())
+    if bundle is None:
+        raise not_found("bundle archive", sha256)
+    return _stream(bundle, row_area.name)
+
+
+def _stream(bundle: Bundle, area_name: str) -> StreamingResponse:
     body = get_blob_store().open_read(bundle.archive_key)
 
     def chunks():  # noqa: ANN202

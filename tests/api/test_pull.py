@@ -84,4 +84,14 @@ def test_a_vehicle_key_cannot_read_another_areas_bundle(app_client, keys, bundle
     assert app_client.get("/v1/areas/beta/bundles/latest", headers=h).status_code == 404
     assert app_client.get(f"/v1/bundles/{bundles['beta']}/archive", headers=h).status_code == 404
     assert app_client.get(f"/v1/bundles/{bundles['beta']}/report", headers=h).status_code == 404
-    assert app_client.get(f"/v1/bundles/{bundles['alpha']}/archive", headers=h).status_code == 200
+    own = app_client.get(f"/v1/bundles/{bundles['alpha']}/archive", headers=h)
+    assert own.status_code == 200
+    # The bundle exists: beta's own key reads it.
+    assert app_client.get(f"/v1/bundles/{bundles['beta']}/report", headers=auth(keys["other"])).status_code == 200
+    # Content-addressed fetch: in its own area by the archive's hash; another area's hash is not found.
+    sha = app_client.get("/v1/areas/alpha/bundles/latest?channel=candidate", headers=h).json()["sha256"]
+    by_hash = app_client.get(f"/v1/areas/alpha/bundles/by-sha256/{sha}", headers=h)
+    assert by_hash.status_code == 200 and by_hash.headers["etag"] == f'"{sha}"'
+    beta = app_client.get("/v1/areas/beta/bundles/latest?channel=candidate", headers=auth(keys["other"])).json()
+    assert app_client.get(f"/v1/areas/alpha/bundles/by-sha256/{beta['sha256']}", headers=h).status_code == 404
+    assert app_client.get(f"/v1/areas/beta/bundles/by-sha256/{beta['sha256']}", headers=h).status_code == 404
