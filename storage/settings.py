@@ -51,6 +51,11 @@ class Settings(BaseSettings):
     # Key rotation records (JSON list, oldest first; `fleetcast rotate-signing-key` writes one), served to
     # vehicles so that one trusting an old key can follow the chain to the current one.
     signing_key_rotations_file: Path | None = None
+    # Auto-promotion tolerances (core/evaluation/promotion.py). Server settings, not job config: whoever
+    # may start a job must not be able to loosen what reaches the fleet.
+    promotion_relative_tolerance: float = 0.05
+    promotion_absolute_tolerance_m: float = 0.02
+    promotion_min_behaviour_count: int = 20
     bundle_lifetime_days: int = 90  # a manifest's `expires`: a vehicle refuses it after this
     latest_lifetime_s: int = 3600  # the signed "latest" document's lifetime (freeze-attack bound)
 

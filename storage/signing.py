@@ -14,6 +14,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from core.bundles.signing import SigningKey
+from core.errors import BundleError
 from storage.settings import Settings, get_settings
 
 
@@ -36,7 +37,13 @@ def signing_key(settings: Settings | None = None) -> SigningKey:
     settings = settings or get_settings()
     if settings.signing_key_pem is not None:
         return _from_pem(settings.signing_key_pem.get_secret_value().encode())
-    return _from_file(Path(settings.signing_key_file))
+    path = Path(settings.signing_key_file)
+    # Only the embedded default is generated on first start. A path set explicitly (a deployment's
+    # secret) that is missing is an error: a worker signing with a key of its own would make bundles
+    # every vehicle refuses.
+    if not path.exists() and path.resolve() != (settings.home_dir / "signing-key.pem").resolve():
+        raise BundleError("the configured signing key file does not exist", path=str(path))
+    return _from_file(path)
 
 
 @lru_cache(maxsize=4)

@@ -13,7 +13,7 @@ from sqlalchemy.exc import IntegrityError
 from core import __version__ as code_version
 from core.bundles.archive import canonical_json, sha256_file, write_bundle
 from core.errors import BundleError
-from core.evaluation.promotion import compare
+from core.evaluation.promotion import PromotionConfig, compare
 from core.labels import label_statistics
 from core.trajectory.cost import APOLLO_DEFAULT
 from storage import repositories as repo
@@ -71,7 +71,11 @@ def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
                 "reason": f"v{stable_ref[1]} became stable after this job was evaluated, so the two were not "
                           "compared on the same rows: promote by hand or retry the job's evaluate stage"}
     comparison = json.loads(ctx.blobs.get_bytes(key))
-    decision = compare(report["metrics"], comparison["metrics"], ctx.cfg.promotion)
+    settings = get_settings()
+    cfg = PromotionConfig(relative_tolerance=settings.promotion_relative_tolerance,
+                          absolute_tolerance_m=settings.promotion_absolute_tolerance_m,
+                          min_behaviour_count=settings.promotion_min_behaviour_count)
+    decision = compare(report["metrics"], comparison["metrics"], cfg)
     return {"promote": decision.promote, "reason": decision.reason, "comparisons": decision.compared,
             "stable_bundle_id": stable_ref[0], "stable_version": stable_ref[1],
             "stable_metrics": comparison["metrics"]}
@@ -174,6 +178,12 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                     raise JobCancelled("job was cancelled before its bundle was published", job=ctx.job_id)
                 # Every bundle is a candidate; it becomes stable only if it is no worse than the stable one.
                 repo.record_channel_event(s, ctx.area_id, row.id, "candidate", "published", "new bundle")
+                current = repo.stable_bundle(s, ctx.area_id)
+                if (current.id if current is not None else None) != promotion["stable_bundle_id"]:
+                    # Another bundle became stable while this one was packaged: it was not compared with it.
+                    promotion = {**promotion, "promote": False,
+                                 "reason": "the stable bundle changed while this one was packaged; promote by hand "
+                                           "or retry"}
                 if promotion["promote"]:
                     repo.record_channel_event(s, ctx.area_id, row.id, "stable", "auto_promoted", promotion["reason"])
                 else:

@@ -101,21 +101,31 @@ class FleetcastClient:
         return self._check(resp).json()
 
     def download_bundle(self, bundle_id: str, out: Path, expected_sha256: str | None = None,
-                        area: str | None = None) -> Path:
+                        area: str | None = None, max_bytes: int | None = None) -> Path:
         """Stream the archive to `out`; with `expected_sha256`, a mismatch leaves nothing at `out`. With
-        `area` and `expected_sha256` the archive is fetched by its hash."""
+        `area` and `expected_sha256` the archive is fetched by its hash; past `max_bytes` the download
+        stops (a hostile server cannot fill the disk). A failed download leaves no partial file."""
         import hashlib
 
         tmp = out.with_suffix(out.suffix + ".part")
         digest = hashlib.sha256()
         path = f"/v1/areas/{area}/bundles/by-sha256/{expected_sha256}" if area and expected_sha256 else \
             f"/v1/bundles/{bundle_id}/archive"
-        with self.http.stream("GET", path) as resp:
-            self._check(resp)
-            with open(tmp, "wb") as fh:
-                for block in resp.iter_bytes():
-                    digest.update(block)
-                    fh.write(block)
+        try:
+            with self.http.stream("GET", path) as resp:
+                self._check(resp)
+                size = 0
+                with open(tmp, "wb") as fh:
+                    for block in resp.iter_bytes():
+                        size += len(block)
+                        if max_bytes is not None and size > max_bytes:
+                            raise ClientError("bundle archive is larger than the signed latest document says",
+                                              bundle=bundle_id, max_bytes=max_bytes)
+                        digest.update(block)
+                        fh.write(block)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
         if expected_sha256 and digest.hexdigest() != expected_sha256:
             tmp.unlink(missing_ok=True)
             raise ClientError("downloaded bundle does not match its advertised sha256", bundle=bundle_id)

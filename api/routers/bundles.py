@@ -81,7 +81,7 @@ def latest_bundle(
     # Signed per request and short-lived: a replayed old answer cannot hold a vehicle on an old bundle
     # for longer than latest_lifetime_s (core/bundles/verify.py).
     latest = signed_latest(signing_key(), row_area.name, bundle.version, bundle.sha256, datetime.now(UTC),
-                           timedelta(seconds=settings.latest_lifetime_s))
+                           timedelta(seconds=settings.latest_lifetime_s), channel, bundle.size_bytes)
     return _public(request, bundle, row_area.name, latest, session)
 
 
@@ -112,6 +112,7 @@ def promote(area: str, bundle_id: str, body: PromoteRequest, request: Request, s
     bundle = repo.bundle_by_id(session, bundle_id)
     if bundle is None or bundle.area_id != row_area.id:
         raise not_found("bundle", bundle_id)
+    _require_installable(bundle)
     repo.record_channel_event(session, row_area.id, bundle.id, "stable", "promoted", body.reason, principal.key_id)
     return _public(request, bundle, row_area.name, session=session)
 
@@ -128,13 +129,36 @@ def rollback(area: str, body: RollbackRequest, request: Request, session: Sessio
         if target is None or target.area_id != row_area.id:
             raise not_found("bundle", body.bundle_id)
     else:
-        stables = [e.bundle_id for e in repo.channel_history(session, row_area.id) if e.channel == "stable"]
-        earlier = [b for b in stables if current is None or b != current.id]
-        if not earlier:
+        target = _previous_stable(session, row_area.id, current)
+        if target is None:
             raise ApiError(409, "nothing_to_roll_back_to", f"area {area} has no earlier stable bundle")
-        target = repo.bundle_by_id(session, earlier[-1])
+    _require_installable(target)
     repo.record_channel_event(session, row_area.id, target.id, "stable", "rolled_back", body.reason, principal.key_id)
     return _public(request, target, row_area.name, session=session)
+
+
+def _previous_stable(session, area_id: str, current: Bundle | None) -> Bundle | None:  # noqa: ANN001
+    """The bundle stable before the current one, skipping every bundle a rollback already left: rolling
+    back twice goes further back, never forward to the bundle just rolled away from."""
+    stable_events = [e for e in repo.channel_history(session, area_id) if e.channel == "stable"]
+    left, before = set(), None
+    for e in stable_events:
+        if e.action == "rolled_back" and before is not None:
+            left.add(before)
+        before = e.bundle_id
+    for e in reversed(stable_events):
+        if (current is None or e.bundle_id != current.id) and e.bundle_id not in left:
+            return repo.bundle_by_id(session, e.bundle_id)
+    return None
+
+
+def _require_installable(bundle: Bundle) -> None:
+    """Vehicles refuse unsigned and expired bundles: making one stable would strand them."""
+    if not get_blob_store().exists(signature_blob_key(bundle.archive_key)):
+        raise ApiError(409, "not_installable", f"bundle v{bundle.version} is not signed (made before signing existed)")
+    expires = bundle.manifest.get("expires")
+    if expires is None or datetime.fromisoformat(expires) <= datetime.now(UTC):
+        raise ApiError(409, "not_installable", f"bundle v{bundle.version} has expired ({expires})")
 
 
 @keys_router.get("", response_model=list[SigningKeyPublic])

@@ -95,6 +95,8 @@ def verify(data: bytes, signature: dict | None, trusted: list[TrustedKey], what:
     """The trusted key whose signature `signature` is over `data`; VerificationError otherwise."""
     if not signature:
         raise VerificationError(f"the {what} is not signed", reason="unsigned")
+    if not isinstance(signature, dict) or not isinstance(signature.get("signature"), str):
+        raise VerificationError(f"the {what}'s signature is malformed", reason="signature")
     if signature.get("algorithm") != ALGORITHM:
         raise VerificationError(f"the {what} is signed with {signature.get('algorithm')!r}, not {ALGORITHM}",
                                 reason="signature")
@@ -111,7 +113,9 @@ def verify(data: bytes, signature: dict | None, trusted: list[TrustedKey], what:
 
 def accept_rotation(record: dict, trusted: list[TrustedKey]) -> TrustedKey:
     """The new key a rotation record introduces, if a trusted key signed it."""
-    body = _rotation_body(record.get("new_key_id", ""), record.get("new_public_key_pem", ""))
+    if not isinstance(record, dict):
+        raise VerificationError("a key rotation record is not an object", reason="signature")
+    body = _rotation_body(str(record.get("new_key_id", "")), str(record.get("new_public_key_pem", "")))
     verify(body, record.get("signed_by"), trusted, "key rotation record")
     new = TrustedKey.from_pem(record["new_public_key_pem"])
     if new.key_id != record["new_key_id"]:

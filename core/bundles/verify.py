@@ -33,8 +33,11 @@ from core.errors import BundleError
 
 
 def signed_latest(key: SigningKey, area: str, version: int, sha256: str, now: datetime,
-                  lifetime: timedelta) -> dict[str, Any]:
-    doc = {"area": area, "version": version, "sha256": sha256, "expires": (now + lifetime).isoformat()}
+                  lifetime: timedelta, channel: str = "stable", size_bytes: int | None = None) -> dict[str, Any]:
+    # `type` keeps a manifest from passing as a latest document (one key signs both); `channel` keeps a
+    # replayed candidate answer from passing as the stable one; `size_bytes` bounds the download.
+    doc = {"type": "latest", "channel": channel, "area": area, "version": version, "sha256": sha256,
+           "size_bytes": size_bytes, "expires": (now + lifetime).isoformat()}
     return {"latest": doc, "signature": key.sign(canonical_json(doc))}
 
 
@@ -61,11 +64,16 @@ def _check_common(doc: dict, what: str, area: str, installed_version: int | None
 
 
 def verify_latest(doc: dict[str, Any], trusted: list[TrustedKey], area: str, installed_version: int | None,
-                  now: datetime) -> dict[str, Any]:
-    latest = doc.get("latest")
+                  now: datetime, channel: str = "stable") -> dict[str, Any]:
+    latest = doc.get("latest") if isinstance(doc, dict) else None
     if not isinstance(latest, dict):
         raise VerificationError("the server sent no latest document", reason="unsigned")
     verify(canonical_json(latest), doc.get("signature"), trusted, "latest document")
+    if latest.get("type") != "latest":
+        raise VerificationError("the signed document is not a latest document", reason="version")
+    if latest.get("channel") != channel:
+        raise VerificationError(f"the latest document is for channel {latest.get('channel')!r}, not {channel!r}",
+                                reason="channel")
     _check_common(latest, "latest document", area, installed_version, now)
     return latest
 

@@ -9,6 +9,7 @@ Every failed comparison is listed in the reason.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,8 +43,13 @@ def _at(rows: list[dict], horizon: float) -> dict | None:
 
 
 def compare(new: dict[str, Any], stable: dict[str, Any], cfg: PromotionConfig) -> Decision:
-    """`new` and `stable` are evaluate-stage metrics (model name → result) on the same rows."""
+    """`new` and `stable` are evaluate-stage metrics (model name → result) on the same rows. A metric
+    that is not finite fails (a diverged model reports NaN), and so does a trajectory model the stable
+    bundle has and the new one lacks (promotion must never drop a model from the fleet)."""
     failures, compared = [], 0
+    dropped = sorted(n for n in stable if "overall" in stable[n] and "overall" not in new.get(n, {}))
+    if dropped:
+        return Decision(False, f"the new bundle lacks trajectory model(s) {', '.join(dropped)} that stable has", 0)
     shared = sorted(n for n in new if n in stable and "overall" in new[n] and "overall" in stable[n])
     for name in shared:
         subsets = [("overall", new[name]["overall"], stable[name]["overall"])]
@@ -58,7 +64,7 @@ def compare(new: dict[str, Any], stable: dict[str, Any], cfg: PromotionConfig) -
             for metric in ("ade_m", "fde_m"):
                 compared += 1
                 limit = b[metric] * (1 + cfg.relative_tolerance) + cfg.absolute_tolerance_m
-                if a is None or a[metric] > limit:
+                if a is None or not math.isfinite(a[metric]) or not math.isfinite(limit) or a[metric] > limit:
                     got = "missing" if a is None else f"{a[metric]:.3f}"
                     failures.append(f"{name} {subset} {cfg.horizon_s:g} s {metric[:3].upper()} {got} m > "
                                     f"{limit:.3f} m (stable {b[metric]:.3f} m)")

@@ -49,7 +49,8 @@ class BufferConfig:
 
 
 class ObstacleBuffers:
-    def __init__(self, config: BufferConfig = BufferConfig(), history: HistoryConfig = HistoryConfig()) -> None:
+    def __init__(self, config: BufferConfig | None = None, history: HistoryConfig | None = None) -> None:
+        config, history = config or BufferConfig(), history or HistoryConfig()
         span = (history.history_steps - 1) * history.step_s + history.max_gap_s
         if config.max_age_s < span:
             raise FleetcastError("buffers must hold the whole history window", max_age_s=config.max_age_s,

@@ -10,7 +10,6 @@ from typing import Any
 
 from core.errors import ConfigError
 from core.evaluation.metrics import EvaluationConfig
-from core.evaluation.promotion import PromotionConfig
 from core.features.annotate import AnnotateConfig
 from core.features.history import HistoryConfig
 from core.features.pedestrian import PedestrianNeighbourhoodConfig
@@ -66,7 +65,6 @@ class JobConfig:
     training: TrainingWindowsConfig = field(default_factory=TrainingWindowsConfig)
     generation: GenerationConfig = field(default_factory=GenerationConfig)
     autotune: AutoTuneConfig = field(default_factory=AutoTuneConfig)
-    promotion: PromotionConfig = field(default_factory=PromotionConfig)
     models: tuple[str, ...] = DEFAULT_MODELS
     model_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -94,8 +92,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
     overrides = dict(overrides or {})
     sections = {"annotate": AnnotateConfig, "history": HistoryConfig, "evaluation": EvaluationConfig,
                 "tune": TuneConfig, "labels": LabelConfig, "pedestrian": PedestrianNeighbourhoodConfig,
-                "training": TrainingWindowsConfig, "generation": GenerationConfig, "autotune": AutoTuneConfig,
-                "promotion": PromotionConfig}
+                "training": TrainingWindowsConfig, "generation": GenerationConfig, "autotune": AutoTuneConfig}
     unknown = set(overrides) - set(sections) - {"models"}
     if unknown:
         raise ConfigError(f"unknown config section(s) {sorted(unknown)}; known: {sorted([*sections, 'models'])}")
@@ -126,7 +123,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
 
 def config_from_dict(doc: dict[str, Any]) -> JobConfig:
     sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune", "labels", "pedestrian",
-                                           "training", "generation", "autotune", "promotion") if k in doc}
+                                           "training", "generation", "autotune") if k in doc}
     return job_config(list(doc["models"]), {**sections, "models": doc.get("model_overrides", {})})
 
 

@@ -80,11 +80,15 @@ def test_a_worse_bundle_stays_a_candidate_and_admins_promote_and_roll_back(app_c
     assert r.status_code == 200 and r.json()["id"] == again["bundle_id"]
     assert _stable(app_client, admin)["id"] == again["bundle_id"]
 
+    # A second rollback goes further back, not forward to the bundle the first one left.
+    r = app_client.post(f"/v1/areas/{AREA}/bundles/rollback", headers=auth(admin), json={"reason": "again"})
+    assert r.status_code == 200 and r.json()["id"] == first["bundle_id"]
+
     history = app_client.get(f"/v1/areas/{AREA}/bundles/channels", headers=auth(admin)).json()
     assert [(e["version"], e["channel"], e["action"]) for e in history] == [
         (1, "candidate", "published"), (1, "stable", "auto_promoted"),
         (2, "candidate", "published"), (2, "candidate", "kept_candidate"),
         (3, "candidate", "published"), (3, "stable", "auto_promoted"),
-        (2, "stable", "promoted"), (3, "stable", "rolled_back")]
+        (2, "stable", "promoted"), (3, "stable", "rolled_back"), (1, "stable", "rolled_back")]
     assert [e["seq"] for e in history] == sorted(e["seq"] for e in history)
-    assert history[-1]["actor"] != "system" and history[-1]["reason"] == "regressed"
+    assert history[-2]["actor"] != "system" and history[-2]["reason"] == "regressed"

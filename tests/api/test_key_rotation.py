@@ -38,8 +38,13 @@ def test_rotations_written_by_the_cli_are_followed_from_the_old_key(tmp_path):
         assert result.exit_code == 0, result.output
     chain = json.loads(records.read_text())
     forged = SigningKey.generate().rotate_to(SigningKey.generate())
-    trusted = follow_rotations(_Records([forged, *reversed(chain)]), [keys[0].trusted])
-    assert [k.key_id for k in trusted] == [k.key_id for k in keys]
+    vehicle = tmp_path / "vehicle"
+    vehicle.mkdir()
+    trusted = follow_rotations(_Records([forged, *reversed(chain)]), [keys[0].trusted], vehicle)
+    # Only the newest key is trusted now: a rotated-out key (leaked or not) signs nothing more.
+    assert [k.key_id for k in trusted] == [keys[2].key_id]
+    # The vehicle remembers what it learned: a server that no longer serves the records changes nothing.
+    assert [k.key_id for k in follow_rotations(_Records([]), [keys[0].trusted], vehicle)] == [keys[2].key_id]
     # A vehicle provisioned with an unrelated key learns nothing from the records.
     stranger = SigningKey.generate().trusted
     assert follow_rotations(_Records(chain), [stranger]) == [stranger]

@@ -30,6 +30,14 @@ def upgrade() -> None:
     )
     with op.batch_alter_table("bundle_channel_events", schema=None) as batch_op:
         batch_op.create_index(batch_op.f("ix_bundle_channel_events_area_id"), ["area_id"], unique=False)
+    # Areas that already have bundles keep serving their newest one: it becomes their stable bundle,
+    # and later bundles are compared with it instead of being promoted as "the first".
+    op.execute(
+        "INSERT INTO bundle_channel_events (area_id, bundle_id, channel, action, reason, actor, at) "
+        "SELECT b.area_id, b.id, 'stable', 'promoted', 'the newest bundle when release channels were introduced', "
+        "'migration', b.created_at FROM bundles b "
+        "WHERE b.version = (SELECT MAX(b2.version) FROM bundles b2 WHERE b2.area_id = b.area_id)"
+    )
 
 
 def downgrade() -> None:

@@ -135,6 +135,8 @@ def test_a_fresh_latest_document_verifies():
     (lambda: _latest(version=2), "rollback"),
     (lambda: {**_latest(), "latest": {**_latest()["latest"], "version": 7}}, "signature"),
     (lambda: {"latest": _latest()["latest"]}, "unsigned"),
+    (lambda: _latest(channel="candidate"), "channel"),  # a replayed candidate answer
+    (lambda: {**_latest(), "signature": "junk"}, "signature"),
 ])
 def test_a_stale_forged_or_foreign_latest_document_is_refused(doc, reason):
     with pytest.raises(VerificationError) as e:
