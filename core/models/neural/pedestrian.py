@@ -24,6 +24,7 @@ from core.errors import ConfigError
 from core.features.annotate import TYPE_CODES
 from core.features.pedestrian import NO_NEIGHBOUR
 from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
+from core.models.extension import extend
 from core.models.inputs import (
     HISTORY_CHANNELS,
     POSITION_SCALE_M,
@@ -238,11 +239,10 @@ class PedestrianModel(TorchModel):
                 b = min(a + PREDICT_BATCH, len(rows))
                 neighbours, mask = neighbour_inputs({k: v[a:b] for k, v in ped.items()})
                 out[a:b] = self.predict_obstacle_frame(history[a:b], neighbours, mask)
-            if steps > self.config.steps:
-                # The network predicts its fixed horizon; beyond it the last point is held.
-                out = np.concatenate([out, np.repeat(out[:, -1:], steps - self.config.steps, axis=1)], axis=1)
+            # The network predicts 3 s; beyond it constant velocity extends it, as onboard.
+            out, _ = extend(out, None, self.config.step_s, steps, np.zeros(len(rows), bool))
             origin, heading = current_pose({k: v[rows] for k, v in hist.items()})
-            points[rows] = to_map_points(out[:, :steps], origin, heading)
+            points[rows] = to_map_points(out, origin, heading)
         return TrajectoryPrediction(points, self.config.step_s)
 
 

@@ -10,7 +10,9 @@ import numpy as np
 import torch
 
 from core.errors import ConfigError
+from core.features.annotate import TYPE_CODES
 from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
+from core.models.extension import extend
 from core.models.inputs import (
     current_pose,
     gaussian_covariances,
@@ -32,6 +34,8 @@ from core.models.neural.training import (
 from core.models.neural.trajectory_net import TrajectoryNet, gaussian_nll, masked_mse
 from core.pipeline.checks import number
 from core.raster.source import SceneRasterSource, with_output_px
+
+PEDESTRIAN_TYPE = TYPE_CODES["pedestrian"]
 
 PREDICT_BATCH = 256
 
@@ -158,7 +162,7 @@ class NeuralTrajectoryModel(TorchModel):
                 image = raster_inputs(rasters.render_many(data.log_index[a:b], data.keys["obstacle_id"][a:b],
                                                           data.keys["timestamp_ns"][a:b]))
             out[a:b] = self.predict_obstacle_frame(inputs[a:b], image)
-        return self._to_prediction(out, origin, heading, steps)
+        return self._to_prediction(out, origin, heading, steps, hist["type"] != PEDESTRIAN_TYPE)
 
     def predict(self, features: dict[str, dict[str, np.ndarray]], steps: int) -> TrajectoryPrediction:
         if self.uses_map:
@@ -166,17 +170,15 @@ class NeuralTrajectoryModel(TorchModel):
         return self.predict_data(TrainingData(features, np.zeros((0, 0, 2)), np.zeros((0, 0), bool), 0.1), steps)
 
     def _to_prediction(self, out: np.ndarray, origin: np.ndarray, heading: np.ndarray,
-                       steps: int) -> TrajectoryPrediction:
-        if steps > self.config.steps:
-            # The network predicts its fixed horizon; beyond it the onboard KF extension takes over.
-            pad = np.repeat(out[:, -1:], steps - self.config.steps, axis=1)
-            out = np.concatenate([out, pad], axis=1)
-        out = out[:, :steps]
-        points = to_map_points(out[..., :2], origin, heading)
-        cov = None
-        if self.uncertainty:
-            cov = to_map_covariances(gaussian_covariances(out[..., 2:4], out[..., 4]), heading)
-        return TrajectoryPrediction(points, self.config.step_s, cov)
+                       steps: int, vehicle: np.ndarray) -> TrajectoryPrediction:
+        # The network predicts its fixed horizon; beyond it the kinematic extension takes over (CTRV for
+        # vehicles, constant velocity for pedestrians), as onboard (core/models/extension.py). It is
+        # rotation-invariant, so it runs in the obstacle frame before the one transform to the map.
+        cov = gaussian_covariances(out[..., 2:4], out[..., 4]) if self.uncertainty else None
+        pts, cov_ext = extend(out[..., :2], cov, self.config.step_s, steps, vehicle)
+        points = to_map_points(pts, origin, heading)
+        return TrajectoryPrediction(points, self.config.step_s,
+                                    to_map_covariances(cov_ext, heading) if self.uncertainty else None)
 
     def export_onnx(self) -> bytes:
         return onnx_export.export_trajectory(self)
