@@ -25,6 +25,17 @@ app.command()(client_cmds.pull)
 app.command("signing-keys")(client_cmds.signing_keys)
 app.command("new-signing-key")(client_cmds.new_signing_key)
 app.command("rotate-signing-key")(client_cmds.rotate_signing_key)
+
+
+@app.command("replay")
+def _replay(bundle: Path = typer.Argument(..., help="A bundle archive (as pulled)"),
+            log: Path = typer.Argument(..., help="A drive log (MCAP)"),
+            out: Path = typer.Option(..., "--out", help="Where to write the predictions (MCAP)"),
+            as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON")) -> None:
+    """Replay a log through a bundle on the onboard runtime; write its predictions; print the metrics."""
+    from api.cli.replay import replay_command  # onnxruntime and the runtime load only for this verb
+
+    replay_command(bundle, log, out, as_json)
 app.command()(client_cmds.report)
 app.command()(demo.demo)
 app.add_typer(import_app, name="import")

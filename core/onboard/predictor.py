@@ -19,6 +19,7 @@ import numpy as np
 from core.bundles.archive import read_verified_bundle
 from core.errors import BundleError
 from core.features.annotate import TYPE_CODES
+from core.features.table import FeatureTable
 from core.logs.contract import PerceptionFrame
 from core.models.extension import extend
 from core.models.inputs import current_pose, gaussian_covariances, history_inputs, to_map_covariances, to_map_points
@@ -104,16 +105,24 @@ class Predictor:
                 return name
         raise BundleError("no model of the bundle serves this obstacle type", type=kind)
 
-    def predict(self, frame: PerceptionFrame) -> list[ObstaclePrediction]:
+    def observe(self, frame: PerceptionFrame) -> FeatureTable:
+        """Take a frame into the buffers; the `history` rows of its obstacles."""
         self.buffers.add(frame)
-        table = self.buffers.history_now()
+        return self.buffers.history_now()
+
+    def run(self, name: str, hist: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray | None]:
+        """One model on a batch of `history` rows: points (n, 80, 2) and covariances or None."""
+        return self.runners[name].predict(hist, hist["type"] != TYPE_CODES["pedestrian"])
+
+    def predict(self, frame: PerceptionFrame) -> list[ObstaclePrediction]:
+        table = self.observe(frame)
         hist = table.columns
         chosen = np.array([self.model_for(t) for t in hist["type"]]) if len(table) else np.array([], str)
         out: list[ObstaclePrediction] = []
         for name in sorted(set(chosen.tolist())):
             rows = np.flatnonzero(chosen == name)
             sub = {k: v[rows] for k, v in hist.items()}
-            points, covs = self.runners[name].predict(sub, sub["type"] != TYPE_CODES["pedestrian"])
+            points, covs = self.run(name, sub)
             for k, r in enumerate(rows.tolist()):
                 out.append(ObstaclePrediction(str(table.obstacle_ids[r]), name, points[k],
                                               None if covs is None else covs[k]))

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -119,6 +121,7 @@ def test_ngsim_end_to_end(service, lanker, tmp_path):
     assert kf3["count"] == count and kf3["ade_m"] > 0
     _check_learned_models(manifest, files, report)
     _check_trajectory_cost(manifest, report, cv3_count=count)
+    _check_replay_equals_report(archive, held_out, report, tmp_path)
 
     # Moving to a new area: a job warm-started from this bundle reports it zero-shot beside its own.
     warm = c.follow_job(c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]], config={"models": TINY_MODELS},
@@ -174,6 +177,29 @@ def _check_trajectory_cost(manifest: dict, report: dict, cv3_count: int) -> None
         assert at3["count"] == cv3_count and 0 < at3["ade_m"] < 3.0, name
     assert report["metrics"]["generation"]["theta"] == tuned["weights"]
     assert report["metrics"]["generation"]["priors"] == {"junction_exit": "model", "lane_sequence": "model"}
+
+
+def _check_replay_equals_report(archive: Path, log_path: Path, report: dict, tmp_path: Path) -> None:
+    """`fleetcast replay` runs the bundle on the onboard runtime over the held-out log, frame by frame,
+    and gets the report's figures: the same windows, the same counts, the same ADE/FDE (the LSTM within
+    ONNX-against-torch rounding, the analytic models exactly)."""
+    out = tmp_path / "pred.mcap"
+    done = subprocess.run([sys.executable, "-m", "api.cli.main", "replay", str(archive), str(log_path),
+                           "--out", str(out), "--json"], capture_output=True, text=True, timeout=600, check=True)
+    replayed = json.loads(done.stdout)
+    assert set(replayed["metrics"]) == {"constant_velocity", "kalman", "lstm"}
+    for name, got in replayed["metrics"].items():
+        want = {m["horizon_s"]: m for m in report["metrics"][name]["overall"]}
+        for row in got["overall"]:
+            ref = want[row["horizon_s"]]
+            assert row["count"] == ref["count"], (name, row, ref)
+            if ref["count"] == 0:
+                continue
+            tol = 1e-3 if name == "lstm" else 1e-9
+            assert abs(row["ade_m"] - ref["ade_m"]) <= tol and abs(row["fde_m"] - ref["fde_m"]) <= tol, (name, row, ref)
+    with open(out, "rb") as fh:
+        topics = [channel.topic for _, channel, _ in make_reader(fh).iter_messages()]
+    assert topics and set(topics) == {"/prediction/obstacles"}
 
 
 def _example_input(spec: dict) -> np.ndarray:

@@ -1,0 +1,71 @@
+"""`fleetcast replay BUNDLE LOG.mcap --out PRED.mcap`: run a drive log through the onboard runtime as a
+vehicle would, write its predictions as an MCAP channel, and print the metrics on the report's
+evaluation windows (core/onboard/replay.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import typer
+from mcap.writer import CompressionType, Writer
+from rich.console import Console
+from rich.table import Table
+
+from core.logs.reader import read_log
+from core.onboard.predictor import Predictor
+from core.onboard.replay import Replay, replay
+
+console = Console()
+PREDICTION_TOPIC = "/prediction/obstacles"
+_SCHEMA = {"type": "object", "properties": {
+    "timestamp_ns": {"type": "integer"},
+    "predictions": {"type": "array", "items": {"type": "object", "properties": {
+        "track_id": {"type": "string"}, "model": {"type": "string"}, "probability": {"type": "number"},
+        "points": {"type": "array", "description": "[x, y] in the map frame every 0.1 s to 8 s"}}}}}}
+
+
+def write_predictions(result: Replay, out: Path) -> None:
+    """The predictions, one message per frame at the frame's time, so a viewer shows them beside the log."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            writer = Writer(fh, compression=CompressionType.ZSTD)
+            writer.start(profile="", library="fleetcast replay")
+            schema = writer.register_schema("fleetcast.Predictions", "jsonschema", json.dumps(_SCHEMA).encode())
+            channel = writer.register_channel(PREDICTION_TOPIC, "json", schema)
+            for stamp, preds in result.frames:
+                doc = {"timestamp_ns": stamp, "predictions": [
+                    {"track_id": p.track_id, "model": p.model, "probability": p.probability,
+                     "points": np.round(p.points, 3).tolist()} for p in preds]}
+                writer.add_message(channel, log_time=stamp, data=json.dumps(doc).encode(), publish_time=stamp)
+            writer.finish()
+        os.replace(tmp, out)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def replay_command(bundle: Path = typer.Argument(..., help="A bundle archive (as pulled)"),
+                   log: Path = typer.Argument(..., help="A drive log (MCAP)"),
+                   out: Path = typer.Option(..., "--out", help="Where to write the predictions (MCAP)"),
+                   as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON")) -> None:
+    """Replay a log through the bundle on the onboard runtime; write predictions; print metrics."""
+    predictor = Predictor.from_bundle(bundle)
+    result = replay(predictor, read_log(log))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_predictions(result, out)
+    if as_json:
+        print(json.dumps({"windows": result.windows, "metrics": result.metrics}, indent=1))
+        return
+    table = Table(title=f"Replay of {log.name}: {result.windows} evaluation windows, predictions in {out}")
+    for col in ("model", "horizon", "N", "ADE (m)", "FDE (m)"):
+        table.add_column(col)
+    for name, m in result.metrics.items():
+        for row in m["overall"]:
+            table.add_row(name, f"{row['horizon_s']:g} s", str(row["count"]),
+                          "-" if row["ade_m"] is None else f"{row['ade_m']:.3f}",
+                          "-" if row["fde_m"] is None else f"{row['fde_m']:.3f}")
+    console.print(table)
