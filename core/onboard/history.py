@@ -1,6 +1,7 @@
-"""Per-obstacle history buffers, frame by frame, bounded in time and count, and the `history` features
-of the current frame built from them with the one function training uses
-(core.features.history.extract_history): what the models see onboard is what they saw in training.
+"""Per-obstacle history buffers, frame by frame, bounded in time and count, and the `history`
+features of the current frame built from them with the one function training uses
+(core.features.history.history_columns, through current_history): what the models see onboard is
+what they saw in training.
 
 A buffer keeps a track's samples of the last `max_age_s` (the 2 s history plus a margin for the
 interpolation at its oldest point), at most `max_samples` of them; a track not seen for `forget_after_s`
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.errors import FleetcastError
-from core.features.history import HistoryConfig, extract_history
+from core.features.history import HistoryConfig, current_history
 from core.features.table import FeatureTable
 from core.logs.contract import ObstacleType, PerceptionFrame
 from core.logs.tracks import Track
@@ -101,5 +102,4 @@ class ObstacleBuffers:
         """The `history` rows, at the last frame's time, of every obstacle seen in that frame."""
         now = self._last_ns
         seen = {tid: self.track(tid) for tid, buf in self._tracks.items() if buf[-1][0] == now}
-        table = extract_history(road_test_id, seen, self.history)
-        return table.take(np.flatnonzero(table.timestamps_ns == now))
+        return current_history(road_test_id, seen, self.history)
