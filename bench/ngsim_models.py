@@ -14,16 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
+from embedded import embedded_service
 from machine import describe
 
 from api.cli.client import FleetcastClient
-from api.cli.demo import free_port, wait_ready
 from api.cli.report_tables import report_tables, to_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,15 +104,7 @@ def main() -> None:
     body = {"config": json.loads(args.config), "models": args.models.split(",") if args.models else None}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
-        env["FLEETCAST_HOME_DIR"] = str(tmp / "home")
-        port = free_port()
-        proc = subprocess.Popen([sys.executable, "-m", "api.cli.main", "serve", "--port", str(port)], env=env,
-                                cwd=ROOT, stdout=open(tmp / "serve.log", "wb"), stderr=subprocess.STDOUT)
-        try:
-            url = f"http://127.0.0.1:{port}"
-            wait_ready(url, proc)
-            c = FleetcastClient(url, (tmp / "home" / "admin-key.txt").read_text().strip())
+        with embedded_service(tmp) as c:
             print(f"machine: {describe()}", flush=True)
             if args.area == "ethucy":
                 first, bundle_id = run_pedestrian_area(c, args.data, tmp, body, args.held_out_scene)
@@ -125,9 +114,6 @@ def main() -> None:
             if args.then:
                 warm = {**body, "warm_start_bundle_id": bundle_id}
                 reports[args.then], _ = run_area(c, args.then, args.data, tmp, warm)
-        finally:
-            proc.terminate()
-            proc.wait(timeout=60)
     for area, report in reports.items():
         print(f"\n## {area} (bundle v{report['bundle_version']})\n")
         for table in report_tables(report):

@@ -32,7 +32,7 @@ def main() -> None:
     import torch
     from machine import describe
 
-    from core.bundles.archive import write_bundle
+    from core.bundles.archive import model_entries, write_bundle
     from core.logs.contract import Obstacle, ObstacleType, PerceptionFrame
     from core.models.kalman import KalmanModel
     from core.models.neural.trajectory import LSTMModel
@@ -43,13 +43,7 @@ def main() -> None:
     lstm = LSTMModel.from_overrides({"epochs": 1})
     lstm.fit(arc_rows(256, seed=0))
     with tempfile.TemporaryDirectory() as tmp:
-        files, entries = {}, {}
-        for name, model in (("lstm", lstm), ("kalman", KalmanModel())):
-            files[f"models/{name}.json"] = model.export(Path(tmp) / f"{name}.json").read_bytes()
-            artifacts = {fn: f"models/{name}/{fn}" for fn in model.artifacts()}
-            files.update({artifacts[fn]: data for fn, data in model.artifacts().items()})
-            entries[name] = {"path": f"models/{name}.json", "output": str(model.output), "artifacts": artifacts,
-                             "backend": "onnx" if artifacts else "numpy", "signature": model.params.get("signature")}
+        files, entries = model_entries({"lstm": lstm, "kalman": KalmanModel()}, Path(tmp))
         path = Path(tmp) / "b.tar"
         write_bundle(path, {"area": "bench", "version": 1, "models": entries}, files, {"metrics": {}})
         predictor = Predictor.from_bundle(path)

@@ -9,17 +9,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
+from embedded import embedded_service
 from machine import describe
 from ngsim_models import AREAS, GEOFENCE, held_out
-
-from api.cli.client import FleetcastClient
-from api.cli.demo import free_port, wait_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ["constant_velocity", "kalman", "lstm"]
@@ -35,15 +30,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
-        env["FLEETCAST_HOME_DIR"] = str(tmp / "home")
-        port = free_port()
-        proc = subprocess.Popen([sys.executable, "-m", "api.cli.main", "serve", "--port", str(port)], env=env,
-                                cwd=ROOT, stdout=open(tmp / "serve.log", "wb"), stderr=subprocess.STDOUT)
-        try:
-            url = f"http://127.0.0.1:{port}"
-            wait_ready(url, proc)
-            c = FleetcastClient(url, (tmp / "home" / "admin-key.txt").read_text().strip())
+        with embedded_service(tmp) as c:
             print(f"machine: {describe()}", flush=True)
             (imported,) = import_commonroad(sorted(args.data.glob(AREAS[args.area])), tmp / args.area)
             c.ensure_area(args.area, GEOFENCE, (34.14, -118.36), f"NGSIM {args.area}")
@@ -73,9 +60,6 @@ def main() -> None:
             print("channel history:")
             for e in c.get(f"/v1/areas/{args.area}/bundles/channels"):
                 print(f"  #{e['seq']} v{e['version']} {e['channel']:9} {e['action']:15} {e['reason'][:160]}")
-        finally:
-            proc.terminate()
-            proc.wait(timeout=60)
 
 
 if __name__ == "__main__":

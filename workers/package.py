@@ -11,7 +11,7 @@ from typing import Any
 from sqlalchemy.exc import IntegrityError
 
 from core import __version__ as code_version
-from core.bundles.archive import canonical_json, sha256_file, write_bundle
+from core.bundles.archive import canonical_json, model_entries, sha256_file, write_bundle
 from core.errors import BundleError
 from core.evaluation.promotion import PromotionConfig, compare
 from core.labels import label_statistics
@@ -133,19 +133,8 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         report = _report(ctx, version, created)
         promotion = _promotion(ctx, report)
         report["promotion"] = promotion
-        files: dict[str, bytes] = {}
-        entries: dict[str, Any] = {}
         with tempfile.TemporaryDirectory() as tmp:
-            for name, model in models.items():
-                path = model.export(Path(tmp) / f"{name}.json")
-                files[f"models/{name}.json"] = path.read_bytes()
-                artifacts = {fn: f"models/{name}/{fn}" for fn in model.artifacts()}
-                for fn, data in model.artifacts().items():
-                    files[artifacts[fn]] = data
-                entries[name] = {"path": f"models/{name}.json", "output": str(model.output),
-                                 "backend": "onnx" if "model.onnx" in artifacts else "numpy",
-                                 "consumes": list(model.consumes), "artifacts": artifacts,
-                                 "signature": model.params.get("signature")}
+            files, entries = model_entries(models, Path(tmp))
             manifest = {
                 "area": ctx.area_name, "version": version, "created": created, "expires": expires,
                 "code_version": code_version,

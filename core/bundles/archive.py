@@ -40,6 +40,23 @@ def sha256_file(path: Path, chunk: int = 1024 * 1024) -> str:
     return h.hexdigest()
 
 
+def model_entries(models: dict[str, Any], tmp_dir: Path) -> tuple[dict[str, bytes], dict[str, Any]]:
+    """The archive files and manifest entries of trained models (core.models.base.PredictionModel):
+    each model's self-describing JSON, its artifacts (ONNX graph, weights) and their signature."""
+    files: dict[str, bytes] = {}
+    entries: dict[str, Any] = {}
+    for name, model in models.items():
+        files[f"models/{name}.json"] = model.export(Path(tmp_dir) / f"{name}.json").read_bytes()
+        artifacts = {fn: f"models/{name}/{fn}" for fn in model.artifacts()}
+        for fn, data in model.artifacts().items():
+            files[artifacts[fn]] = data
+        entries[name] = {"path": f"models/{name}.json", "output": str(model.output),
+                         "backend": "onnx" if "model.onnx" in artifacts else "numpy",
+                         "consumes": list(model.consumes), "artifacts": artifacts,
+                         "signature": model.params.get("signature")}
+    return files, entries
+
+
 def _add_bytes(tar: tarfile.TarFile, name: str, data: bytes) -> None:
     info = tarfile.TarInfo(name)
     info.size = len(data)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from core.bundles.archive import write_bundle
+from core.bundles.archive import model_entries, write_bundle
 from core.features.history import HistoryConfig, extract_history
 from core.logs.tracks import tracks_from_log
 from core.models.kalman import KalmanModel
@@ -29,13 +29,7 @@ def bundle(tmp_path_factory):
     lstm.fit(arc_rows(256, seed=3))
     kalman = KalmanModel()
     d = tmp_path_factory.mktemp("bundle")
-    files, entries = {}, {}
-    for name, model in (("lstm", lstm), ("kalman", kalman)):
-        files[f"models/{name}.json"] = model.export(d / f"{name}.json").read_bytes()
-        artifacts = {fn: f"models/{name}/{fn}" for fn in model.artifacts()}
-        files.update({artifacts[fn]: data for fn, data in model.artifacts().items()})
-        entries[name] = {"path": f"models/{name}.json", "output": str(model.output), "artifacts": artifacts,
-                         "backend": "onnx" if artifacts else "numpy", "signature": model.params.get("signature")}
+    files, entries = model_entries({"lstm": lstm, "kalman": kalman}, d)
     path = d / "b.tar"
     write_bundle(path, {"area": "demo", "version": 1, "models": entries}, files, {"metrics": {}})
     return path, lstm, kalman
