@@ -15,6 +15,7 @@ from core.bundles.archive import canonical_json, model_entries, sha256_file, wri
 from core.errors import BundleError
 from core.evaluation.promotion import PromotionConfig, compare
 from core.labels import label_statistics
+from core.maps.json_format import dump_lane_graph_json
 from core.trajectory.cost import APOLLO_DEFAULT
 from storage import repositories as repo
 from storage.db import session_scope
@@ -24,7 +25,7 @@ from storage.signing import signature_blob_key, signing_key
 from workers.model_stages import eval_key, models_key, stable_key
 from workers.model_store import load_models
 from workers.progress import JobCancelled
-from workers.stages import StageContext, scene_tables
+from workers.stages import StageContext, area_map, scene_tables
 
 
 def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
@@ -99,6 +100,9 @@ def _metrics_summary(report: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+MAP_PATH = "map.json"
+
+
 def _trajectory_cost(ctx: StageContext, tuned: dict[str, Any]) -> dict[str, Any]:
     """The cost weights vehicles rank generated trajectories with: the area's tuned θ where the tune
     stage learned one, else Apollo's defaults, saying which (docs/bundle-format.md)."""
@@ -135,13 +139,21 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         report["promotion"] = promotion
         with tempfile.TemporaryDirectory() as tmp:
             files, entries = model_entries(models, Path(tmp))
+            amap = area_map(ctx)
+            map_entry = None
+            if amap is not None:
+                # The map the job was trained on travels with its models: the onboard generator and
+                # rasterizer need the same lanes (docs/bundle-format.md).
+                files[MAP_PATH] = dump_lane_graph_json(amap.graph)
+                map_entry = {"path": MAP_PATH, "format": "fleetcast-json",
+                             "map_version_id": ctx.spec.get("map_version_id"), "source_sha256": amap.sha256}
             manifest = {
                 "area": ctx.area_name, "version": version, "created": created, "expires": expires,
                 "code_version": code_version,
                 "job_id": ctx.job_id,
                 "training_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.train_logs],
                 "eval_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.eval_logs],
-                "models": entries, "trajectory_cost": trajectory_cost,
+                "models": entries, "trajectory_cost": trajectory_cost, "map": map_entry,
                 "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
             }
             archive = Path(tmp) / "bundle.tar"

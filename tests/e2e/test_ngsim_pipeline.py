@@ -122,6 +122,11 @@ def test_ngsim_end_to_end(service, lanker, tmp_path):
     _check_learned_models(manifest, files, report)
     _check_trajectory_cost(manifest, report, cv3_count=count)
     _check_replay_equals_report(archive, held_out, report, tmp_path)
+    # The map the job trained on travels in the bundle, listed and hashed like every other file.
+    from core.maps.io import load_map
+
+    assert manifest["map"]["path"] == "map.json" and manifest["files"]["map.json"]["length"] == len(files["map.json"])
+    assert len(load_map(files["map.json"]).lanes) > 10
 
     # Moving to a new area: a job warm-started from this bundle reports it zero-shot beside its own.
     warm = c.follow_job(c.start_job("lankershim", eval_log_ids=[ids[HELD_OUT]], config={"models": TINY_MODELS},
