@@ -19,7 +19,8 @@ from core.features.annotate import AnnotateConfig, annotate_tracks
 from core.features.table import FeatureTable
 from core.logs.contract import DriveLog
 from core.logs.tracks import tracks_from_log
-from core.onboard.predictor import ObstaclePrediction, Predictor
+from core.onboard.predictor import VEHICLE, FrameRows, ObstaclePrediction, Predictor
+from core.onboard.scene import FrameScene
 
 
 @dataclass(slots=True)
@@ -32,28 +33,47 @@ class Replay:
 def replay(predictor: Predictor, log: DriveLog, evaluation: EvaluationConfig | None = None,
            annotate: AnnotateConfig | None = None) -> Replay:
     evaluation, annotate = evaluation or EvaluationConfig(), annotate or AnnotateConfig()
-    frames, tables = [], []
+    frames, observed = [], []
     for frame in log.frames:
-        frames.append((frame.timestamp_ns, predictor.predict(frame)))
-        tables.append(predictor.buffers.history_now())
-    rows = _stack(tables)
-    windows = select_windows(rows.timestamps_ns, rows.obstacle_ids, rows.columns["history_valid"], evaluation)
-    sub = rows.take(windows)
+        rows = predictor.observe(frame)
+        frames.append((frame.timestamp_ns, predictor.predict_rows(rows)))
+        observed.append(rows)
+    rows = _stack(observed)
+    h = rows.history
+    windows = select_windows(h.timestamps_ns, h.obstacle_ids, h.columns["history_valid"], evaluation)
     labels = annotate_tracks(log.metadata.road_test_id, tracks_from_log(log), annotate)
-    at = labels.align_to(sub)
-    future, valid = labels.columns["future_xy"][at], labels.columns["future_valid"][at]
-    steps = min(int(round(max(evaluation.horizons_s) / annotate.step_s)), future.shape[1])
-    hist = sub.columns
     metrics = {}
     for name in predictor.runners:
-        points, _ = predictor.run(name, hist)
+        # Generation predicts vehicles only, as the report's generation rows do.
+        sel = windows[h.columns["type"][windows] == VEHICLE] if name == "generation" else windows
+        sub = rows.take(sel)
+        at = labels.align_to(sub.history)
+        future, valid = labels.columns["future_xy"][at], labels.columns["future_valid"][at]
+        steps = min(int(round(max(evaluation.horizons_s) / annotate.step_s)), future.shape[1])
+        points, _ = predictor.run(name, sub)
+        hist = sub.history.columns
         metrics[name] = evaluate_predictions(points[:, :steps], future[:, :steps], valid[:, :steps], hist["type"],
                                              hist["history_xy"][:, -1], evaluation).as_dict()
-    return Replay(frames, metrics, int(len(sub)))
+    return Replay(frames, metrics, int(len(windows)))
 
 
-def _stack(tables: list[FeatureTable]) -> FeatureTable:
+def _stack(frames: list[FrameRows]) -> FrameRows:
+    tables = [f.history for f in frames]
     names = tables[0].columns
-    return FeatureTable("onboard", np.concatenate([t.obstacle_ids for t in tables]),
-                        np.concatenate([t.timestamps_ns for t in tables]),
-                        {k: np.concatenate([t.columns[k] for t in tables]) for k in names})
+    history = FeatureTable("onboard", np.concatenate([t.obstacle_ids for t in tables]),
+                           np.concatenate([t.timestamps_ns for t in tables]),
+                           {k: np.concatenate([t.columns[k] for t in tables]) for k in names})
+    scenes = [f.scene for f in frames if f.scene is not None]
+    if not scenes:
+        return FrameRows(history, None)
+    # Candidate ids index each frame's own sequence list: shift them onto the concatenated one.
+    sequences, shifted = [], []
+    for sc in scenes:
+        ids = sc.labels["lane_sequence_candidates"]
+        shifted.append(np.where(ids >= 0, ids + len(sequences), -1))
+        sequences += sc.sequences
+    labels = {k: np.concatenate([sc.labels[k] for sc in scenes]) for k in scenes[0].labels}
+    labels["lane_sequence_candidates"] = np.concatenate(shifted)
+    features = {sub: {k: np.concatenate([sc.features[sub][k] for sc in scenes]) for k in cols}
+                for sub, cols in scenes[0].features.items()}
+    return FrameRows(history, FrameScene(features, labels, sequences))

@@ -7,8 +7,8 @@ takes a softmax over the available slots, once. Apollo's reference junction mode
 and has no mask; here masked slots get a large negative finite score, so a row with no candidate yields
 all-zero probabilities rather than NaN, in torch and in the exported ONNX graph alike.
 
-Inputs are built by numpy functions (`history_window` here, the candidates' builders in each model's
-module) that training, evaluation and the onboard runtime share; the ONNX graph takes (history,
+Inputs are built by numpy functions (core/models/candidate_inputs.py: `history_window` and each model's
+candidate builder) that training, evaluation and the onboard runtime share; the ONNX graph takes (history,
 candidates, mask) and returns probabilities.
 """
 
@@ -24,7 +24,8 @@ from torch import nn
 
 from core.errors import ConfigError
 from core.models.base import ClassPrediction, OutputKind, TrainingData, TrajectoryPrediction
-from core.models.inputs import HISTORY_CHANNELS, history_inputs
+from core.models.candidate_inputs import history_window
+from core.models.inputs import HISTORY_CHANNELS
 from core.models.neural import onnx_export
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
@@ -54,14 +55,6 @@ class CandidateModelConfig(TrainingConfig):
         number("models.candidates", "embed", self.embed, 2, 4096, integer=True)
 
 
-def history_window(history: dict[str, np.ndarray], steps: int) -> np.ndarray:
-    """(N, steps, 6) float32: the last `steps` of history_inputs, zero-padded in front (invalid) when the
-    sub-key holds fewer, so the flattened MLP input has a fixed size whatever the extraction config."""
-    x = history_inputs(history)
-    if x.shape[1] >= steps:
-        return np.ascontiguousarray(x[:, x.shape[1] - steps:])
-    pad = np.zeros((x.shape[0], steps - x.shape[1], x.shape[2]), np.float32)
-    return np.concatenate([pad, x], axis=1)
 
 
 def _mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
@@ -205,9 +198,9 @@ class CandidateModel(TorchModel):
         h, k = self.config.history_steps, self.slots
         return {"inputs": [
             {"name": "history", "dtype": "float32", "shape": ["batch", h, len(HISTORY_CHANNELS)],
-             "channels": list(HISTORY_CHANNELS), "built_by": f"{__name__}.history_window"},
+             "channels": list(HISTORY_CHANNELS), "built_by": "core.models.candidate_inputs.history_window"},
             {"name": "candidates", "dtype": "float32", "shape": ["batch", k, self.candidate_dim()],
-             "channels": self.candidate_channels(), "built_by": f"{type(self).__module__}.{self.input_builder}"},
+             "channels": self.candidate_channels(), "built_by": f"core.models.candidate_inputs.{self.input_builder}"},
             {"name": "mask", "dtype": "bool", "shape": ["batch", k]}],
             "outputs": [{"name": "probabilities", "dtype": "float32", "shape": ["batch", k],
                          "meaning": "masked softmax over the candidate slots; all zero for a row without one"}],
