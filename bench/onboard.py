@@ -26,17 +26,25 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--generation", action="store_true",
+                    help="bundle the demo map and Apollo's cost weights: vehicles go to trajectory generation")
     args = ap.parse_args()
     os.environ["OMP_NUM_THREADS"] = str(args.threads)
+    import dataclasses
+
     import numpy as np
     import torch
     from machine import describe
 
     from core.bundles.archive import model_entries, write_bundle
     from core.logs.contract import Obstacle, ObstacleType, PerceptionFrame
+    from core.maps.json_format import dump_lane_graph_json
     from core.models.kalman import KalmanModel
     from core.models.neural.trajectory import LSTMModel
     from core.onboard.predictor import Predictor
+    from core.sim import demo_map
+    from core.trajectory.config import GenerationConfig
+    from core.trajectory.cost import APOLLO_DEFAULT
     from tests.core.models.neural_data import arc_rows
 
     torch.set_num_threads(args.threads)
@@ -44,12 +52,28 @@ def main() -> None:
     lstm.fit(arc_rows(256, seed=0))
     with tempfile.TemporaryDirectory() as tmp:
         files, entries = model_entries({"lstm": lstm, "kalman": KalmanModel()}, Path(tmp))
+        manifest = {"area": "bench", "version": 1, "models": entries}
+        if args.generation:
+            files["map.json"] = dump_lane_graph_json(demo_map())
+            manifest["map"] = {"path": "map.json", "format": "fleetcast-json"}
+            manifest["trajectory_cost"] = {"source": "default", "weights": APOLLO_DEFAULT.as_dict(),
+                                           "generation": dataclasses.asdict(GenerationConfig())}
         path = Path(tmp) / "b.tar"
-        write_bundle(path, {"area": "bench", "version": 1, "models": entries}, files, {"metrics": {}})
+        write_bundle(path, manifest, files, {"metrics": {}})
         predictor = Predictor.from_bundle(path)
     rng = np.random.default_rng(0)
     start = rng.uniform(-100, 100, (50, 2))
     vel = np.concatenate([rng.uniform(-12, 12, (40, 2)), rng.uniform(-1.5, 1.5, (10, 2))])
+    if args.generation:
+        # Vehicles on the demo map's inbound lanes, driving along them, so that each has lane sequences.
+        geom = predictor.geom
+        lanes = [c for c, lane_id in enumerate(geom.lane_ids) if "_in_" in lane_id]
+        for i in range(40):
+            pts = geom.points[lanes[i % len(lanes)]]
+            k = int(rng.integers(0, max(1, len(pts) // 3)))
+            d = pts[k + 1] - pts[k]
+            speed = rng.uniform(5.0, 12.0)
+            start[i], vel[i] = pts[k] - d / np.linalg.norm(d) * speed * 3.0, d / np.linalg.norm(d) * speed
     kinds = [ObstacleType.VEHICLE] * 40 + [ObstacleType.PEDESTRIAN] * 10
 
     def frame(k: int) -> PerceptionFrame:
@@ -69,8 +93,9 @@ def main() -> None:
         assert len(out) == 50
     ms = np.array(times) * 1e3
     print(f"machine: {describe()}; threads {args.threads}")
-    print(f"{args.frames} frames of 50 obstacles (40 LSTM, 10 KF), to 8 s: p50 {np.percentile(ms, 50):.1f} ms, "
-          f"p99 {np.percentile(ms, 99):.1f} ms, max {ms.max():.1f} ms")
+    used = sorted({p.model for p in out})
+    print(f"{args.frames} frames of 50 obstacles (40 vehicles, 10 pedestrians; models {used}), to 8 s: "
+          f"p50 {np.percentile(ms, 50):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, max {ms.max():.1f} ms")
 
 
 if __name__ == "__main__":

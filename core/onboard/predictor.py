@@ -29,6 +29,7 @@ from core.features.table import FeatureTable
 from core.labels.config import LabelConfig
 from core.labels.lane_geometry import LaneGeometry, lane_geometry
 from core.logs.contract import PerceptionFrame
+from core.logs.tracks import Track
 from core.models.candidate_inputs import exit_inputs, history_window, lane_sequence_inputs
 from core.models.extension import extend
 from core.models.inputs import current_pose, gaussian_covariances, history_inputs, to_map_covariances, to_map_points
@@ -67,6 +68,11 @@ class FrameRows:
             scene = FrameScene({sub: {k: v[rows] for k, v in cols.items()} for sub, cols in s.features.items()},
                                {k: v[rows] for k, v in s.labels.items()}, s.sequences)
         return FrameRows(self.history.take(rows), scene)
+
+
+def _last_sample(track: Track) -> Track:
+    return Track(track.track_id, track.type, *(np.asarray(getattr(track, f))[-1:] for f in
+                                                 ("timestamps_ns", "x", "y", "heading", "vx", "vy", "length", "width")))
 
 
 def _ort_session(graph: bytes):  # noqa: ANN202 - onnxruntime.InferenceSession
@@ -203,7 +209,9 @@ class Predictor:
         table = self.buffers.history_now()
         scene = None
         if self.geom is not None and len(table):
-            tracks = {str(t): self.buffers.track(str(t)) for t in table.obstacle_ids}
+            # The scene features of a sample depend on that sample and the map only: the last sample of
+            # each track is all frame_scene needs.
+            tracks = {str(t): _last_sample(self.buffers.track(str(t))) for t in table.obstacle_ids}
             scene = frame_scene(tracks, self.geom, self.label_config)
         return FrameRows(table, scene)
 
