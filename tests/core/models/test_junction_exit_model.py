@@ -35,15 +35,6 @@ def junction_data(n: int, seed: int, logs: int = 5, no_exit_share: float = 0.05)
                         log_index=np.arange(n) % logs, labels={"exit_label": label})
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """These nets are tiny: one intra-op thread is faster than several, and far faster on a busy CPU."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def trained() -> JunctionExitModel:
     model = JunctionExitModel.from_overrides(TINY)

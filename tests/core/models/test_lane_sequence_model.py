@@ -39,15 +39,6 @@ def lane_data(n: int, seed: int, logs: int = 5, history_steps: int = 20, no_lane
                         labels={"lane_sequence_label": label})
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """These nets are tiny: one intra-op thread is faster than several, and far faster on a busy CPU."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def trained() -> LaneSequenceModel:
     model = LaneSequenceModel.from_overrides({**TINY, "epochs": 12})
