@@ -35,6 +35,11 @@ from core.models.extension import extend
 from core.models.inputs import current_pose, gaussian_covariances, history_inputs, to_map_covariances, to_map_points
 from core.onboard.history import BufferConfig, ObstacleBuffers
 from core.onboard.scene import FrameScene, frame_scene
+from core.trajectory.config import GenerationConfig
+from core.trajectory.cost import CostWeights
+from core.trajectory.generate import generate
+from core.trajectory.intentions import row_intentions
+from core.trajectory.state import states_from_history
 
 HORIZON_STEPS = 80  # 8 s at 0.1 s
 # Per obstacle type, the models to use, first available first.
@@ -134,19 +139,12 @@ class _Generation:
     """Trajectories generated along each vehicle's intentions, ranked with the area's tuned θ."""
 
     def __init__(self, cost: dict, geom: LaneGeometry, step_s: float) -> None:
-        from core.trajectory.config import GenerationConfig
-        from core.trajectory.cost import CostWeights
-
         self.weights = CostWeights(**cost["weights"])
         generation = cost["generation"]
         self.cfg = GenerationConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in generation.items()})
         self.geom, self.step_s = geom, step_s
 
     def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
-        from core.trajectory.generate import generate
-        from core.trajectory.intentions import row_intentions
-        from core.trajectory.state import states_from_history
-
         hist, scene = rows.history.columns, rows.scene
         states = states_from_history(hist, self.step_s, self.cfg)
         out = np.zeros((len(states), HORIZON_STEPS, 2))

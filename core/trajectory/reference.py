@@ -85,13 +85,16 @@ def route_reference(geom: LaneGeometry, route: tuple[int, ...], min_length_m: fl
     candidate ends where nobody can tell its continuations apart within the label horizon; a longer
     prediction horizon needs more road), then extended straight. Memoised per route and length."""
     memo = geom.memo.setdefault("reference_paths", {})
-    key = (route, round(min_length_m, -1), extension_m)
+    # Rounded up to 10 m, and the path built for the rounded length: what a route's path is must not
+    # depend on which obstacle asked for it first.
+    need_m = float(np.ceil(min_length_m / 10.0) * 10.0)
+    key = (route, need_m, extension_m)
     hit = memo.get(key)
     if hit is not None:
         return hit
     lanes = list(route)
     length = float(sum(geom.length_m[c] for c in lanes))
-    while length < min_length_m:
+    while length < need_m:
         onward = [c for c in geom.successors[lanes[-1]] if c not in lanes]
         if not onward:
             break

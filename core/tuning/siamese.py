@@ -55,9 +55,14 @@ class TunedWeights:
                 "validation_distance_m": round(self.validation_distance_m, 4), "margins_tried": self.margins_tried}
 
 
+def _pair_differences(data: TuningData) -> np.ndarray:
+    """(pairs, 3) absolute truth-candidate sub-cost differences of every sampled pair."""
+    return np.abs(data.negatives - data.truth[:, None, :])[data.mask]
+
+
 def typical_difference(data: TuningData) -> np.ndarray:
     """(3,) mean absolute truth-candidate difference per sub-cost, for the report."""
-    diff = np.abs(data.negatives - data.truth[:, None, :])[data.mask]
+    diff = _pair_differences(data)
     return diff.mean(axis=0) if len(diff) else np.zeros(3)
 
 
@@ -70,7 +75,7 @@ _INFORMATIVE = 1e-6
 
 
 def identifiable(data: TuningData) -> np.ndarray:
-    diff = np.abs(data.negatives - data.truth[:, None, :])[data.mask]
+    diff = _pair_differences(data)
     if len(diff) == 0:
         return np.zeros(3, bool)
     informative = diff > _INFORMATIVE
