@@ -20,12 +20,14 @@ from core.trajectory.cost import APOLLO_DEFAULT
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle
+from storage.raster_cache import static_layer
 from storage.settings import get_settings
 from storage.signing import signature_blob_key, signing_key
 from workers.model_stages import eval_key, models_key, stable_key
 from workers.model_store import load_models
 from workers.progress import JobCancelled
 from workers.stages import StageContext, area_map, scene_tables
+from workers.training_data import RASTER_CONFIG
 
 
 def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
@@ -115,6 +117,19 @@ def _trajectory_cost(ctx: StageContext, tuned: dict[str, Any]) -> dict[str, Any]
             "generation": generation}
 
 
+RASTER_LAYER_PATH = "raster/static_layer.bin"
+
+
+def _raster_entry(ctx: StageContext, models: dict, amap, files: dict[str, bytes]) -> dict[str, Any] | None:  # noqa: ANN001
+    """The static layer the semantic-map models were trained on, with its config: the vehicle crops the
+    same pixels instead of re-drawing the map (docs/bundle-format.md)."""
+    if not any("semantic_map" in m.consumes for m in models.values()):
+        return None
+    config = RASTER_CONFIG
+    files[RASTER_LAYER_PATH] = static_layer(ctx.blobs, amap.sha256, amap.graph, config).to_bytes()
+    return {"static_layer": RASTER_LAYER_PATH, "config": config.as_dict()}
+
+
 def _discard(ctx: StageContext, *keys: str) -> None:
     """Remove artifacts of a bundle that was never published, so nothing is left orphaned."""
     for key in keys:
@@ -140,20 +155,22 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         with tempfile.TemporaryDirectory() as tmp:
             files, entries = model_entries(models, Path(tmp))
             amap = area_map(ctx)
-            map_entry = None
+            map_entry = raster_entry = None
             if amap is not None:
                 # The map the job was trained on travels with its models: the onboard generator and
                 # rasterizer need the same lanes (docs/bundle-format.md).
                 files[MAP_PATH] = dump_lane_graph_json(amap.graph)
                 map_entry = {"path": MAP_PATH, "format": "fleetcast-json",
                              "map_version_id": ctx.spec.get("map_version_id"), "source_sha256": amap.sha256}
+            raster_entry = _raster_entry(ctx, models, amap, files)
             manifest = {
                 "area": ctx.area_name, "version": version, "created": created, "expires": expires,
                 "code_version": code_version,
                 "job_id": ctx.job_id,
                 "training_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.train_logs],
                 "eval_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.eval_logs],
-                "models": entries, "trajectory_cost": trajectory_cost, "map": map_entry,
+                "models": entries, "trajectory_cost": trajectory_cost, "map": map_entry, "raster": raster_entry,
+                "onboard": {"dispatch": ctx.cfg.onboard.as_dict()},
                 "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
             }
             archive = Path(tmp) / "bundle.tar"

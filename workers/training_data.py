@@ -20,6 +20,9 @@ from workers.stages import (
     area_map,
 )
 
+# The rasters of training and the static layer the bundle carries (workers/package.py): one config.
+RASTER_CONFIG = RasterConfig()
+
 
 def job_rows(ctx: StageContext, logs: list[LogRef], training: bool,
              models: dict[str, PredictionModel] | None = None) -> TrainingData:
@@ -41,7 +44,7 @@ def job_rows(ctx: StageContext, logs: list[LogRef], training: bool,
 
 
 def _raster_source(ctx: StageContext, logs: list[LogRef], amap) -> SceneRasterSource:  # noqa: ANN001
-    config = RasterConfig()
+    config = RASTER_CONFIG
     layer = static_layer(ctx.blobs, amap.sha256, amap.graph, config)
     # The logs' tracks, so each row's frame can be rendered up to its own timestamp.
     tracks = [tracks_from_log(_drive_log(ctx, log)) for log in logs]

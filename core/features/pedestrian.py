@@ -75,6 +75,21 @@ def extract_pedestrian_neighbourhood(
     return per_track_table(road_test_id, tracks, columns_of, {})
 
 
+def current_pedestrian_neighbourhood(
+    tracks: Mapping[str, Any], config: PedestrianNeighbourhoodConfig = PedestrianNeighbourhoodConfig(),
+) -> dict[str, np.ndarray]:
+    """The columns of extract_pedestrian_neighbourhood at each track's last sample only, for tracks that
+    all end in the current frame (the onboard buffers): rows in sorted track id order, as
+    core.features.history.current_history. Same neighbours, same frames, one row per track."""
+    k, h = config.neighbours, config.history_steps
+    ordered = [track for _, track in sorted(tracks.items())]
+    if not ordered:
+        return {"neighbour_xy": np.zeros((0, k, h, 2), np.float32), "neighbour_valid": np.zeros((0, k, h), bool),
+                "neighbour_type": np.zeros((0, k), np.int8)}
+    samples = _Samples.of(ordered, config, last_only=True)
+    return _relative(samples, _nearest(samples, k))
+
+
 @dataclass(frozen=True, slots=True)
 class _Samples:
     """Every track sample, rows in output order: positions, headings, types, and each sample's own
@@ -88,21 +103,29 @@ class _Samples:
     history_valid: np.ndarray  # (N, H)
 
     @classmethod
-    def of(cls, tracks: list[Any], config: PedestrianNeighbourhoodConfig) -> _Samples:
+    def of(cls, tracks: list[Any], config: PedestrianNeighbourhoodConfig, last_only: bool = False) -> _Samples:
+        """Every sample of every track, or with `last_only` each track's last sample."""
         offsets = -np.arange(config.history_steps - 1, -1, -1) * config.step_s
+        rows = (lambda n: slice(n - 1, n)) if last_only else (lambda n: slice(0, n))
         histories, valid = [], []
         for track in tracks:
             t_s = (track.timestamps_ns - track.timestamps_ns[0]) / 1e9
             xy = np.stack([track.x, track.y], axis=1).astype(np.float64)
-            past, ok = sample_track(t_s, xy, t_s[:, None] + offsets[None, :], config.max_gap_s)
+            at = t_s[rows(len(t_s))]
+            past, ok = sample_track(t_s, xy, at[:, None] + offsets[None, :], config.max_gap_s)
             histories.append(past)
             valid.append(ok)
+
+        def cat(values: Any, t: Any, dtype: type) -> np.ndarray:
+            return np.broadcast_to(np.asarray(values, dtype), (len(t.timestamps_ns),) + np.shape(values)[1:])[
+                rows(len(t.timestamps_ns))]
+
         return cls(
-            np.concatenate([np.asarray(t.timestamps_ns, dtype=np.int64) for t in tracks]),
-            np.concatenate([np.stack([t.x, t.y], axis=1) for t in tracks]).astype(np.float64),
-            np.concatenate([np.broadcast_to(np.asarray(t.heading, np.float64), (len(t.timestamps_ns),))
+            np.concatenate([cat(t.timestamps_ns, t, np.int64) for t in tracks]),
+            np.concatenate([cat(np.stack([t.x, t.y], axis=1), t, np.float64) for t in tracks]),
+            np.concatenate([cat(t.heading, t, np.float64) for t in tracks]),
+            np.concatenate([np.full(len(t.timestamps_ns), type_code(t), np.int8)[rows(len(t.timestamps_ns))]
                             for t in tracks]),
-            np.concatenate([np.full(len(t.timestamps_ns), type_code(t), np.int8) for t in tracks]),
             np.concatenate(histories),
             np.concatenate(valid),
         )

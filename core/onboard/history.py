@@ -98,8 +98,16 @@ class ObstacleBuffers:
         arr = [np.asarray(c, dtype=np.float64) for c in cols[1:8]]
         return Track(track_id, kind, np.asarray(cols[0], dtype=np.int64), *arr)
 
-    def history_now(self, road_test_id: str = "onboard") -> FeatureTable:
-        """The `history` rows, at the last frame's time, of every obstacle seen in that frame."""
+    @property
+    def now_ns(self) -> int | None:
+        return self._last_ns
+
+    def current_tracks(self) -> dict[str, Track]:
+        """The buffered tracks of every obstacle seen in the last frame."""
         now = self._last_ns
-        seen = {tid: self.track(tid) for tid, buf in self._tracks.items() if buf[-1][0] == now}
-        return current_history(road_test_id, seen, self.history)
+        return {tid: self.track(tid) for tid, buf in self._tracks.items() if buf[-1][0] == now}
+
+    def history_now(self, road_test_id: str = "onboard", tracks: dict[str, Track] | None = None) -> FeatureTable:
+        """The `history` rows, at the last frame's time, of every obstacle seen in that frame (`tracks`:
+        current_tracks(), when the caller has it already)."""
+        return current_history(road_test_id, self.current_tracks() if tracks is None else tracks, self.history)

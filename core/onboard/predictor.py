@@ -1,52 +1,56 @@
-"""`Predictor.from_bundle(path).predict(frame)`: a bundle's models run on board, frame by frame.
+"""`Predictor.from_bundle(path).predict(frame, ego, plan)`: a bundle's models run on board, frame by frame.
 
-Models this runtime runs:
-- the history-only trajectory models: the learned LSTM through onnxruntime (its graph and
-  input/output signature from the bundle), the Kalman filter and constant velocity (numpy);
-- where the bundle carries its area's map and tuned cost weights: the exit and lane-sequence models
-  (onnxruntime, inputs from core.models.candidate_inputs) as intention priors, and trajectory
-  generation along the intentions (core.trajectory) with the area's θ.
-
-Every obstacle gets the first model of its type's list in `DEFAULT_DISPATCH` that the bundle has; the
-rows of one model are batched per frame. Direct predictions are extended to 8 s with
-core.models.extension (the function the evaluation stage uses). Priority (caution / normal / ignore)
-and the semantic-map models are not run yet (docs/onboard.md): every vehicle is treated as normal,
-which is also the annotation's rule for logs without an ego.
+Per frame (docs/onboard.md):
+1. the frame goes into the per-obstacle buffers (core/onboard/history.py) and the current `history`
+   rows are built from them with the training function;
+2. with the bundle's map: each obstacle's scene (lane, candidate lane sequences, exits, scenario) and
+   priority against the ego's pose and plan, with the annotation's own functions (core/onboard/scene.py);
+   the `pedestrian` neighbourhood and the frame's agents for the rasterizer, where a model needs them;
+3. each obstacle gets the model of its role (core/onboard/dispatch.py: type and priority) from the
+   bundle's declarative dispatch; the rows of one model are batched;
+4. direct predictions are extended to 8 s (core.models.extension); generated ones reach 8 s.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from core.bundles.archive import read_verified_bundle
 from core.errors import BundleError
 from core.features.annotate import TYPE_CODES
-from core.features.table import FeatureTable
+from core.features.history import HistoryConfig, current_history
+from core.features.pedestrian import PedestrianNeighbourhoodConfig, current_pedestrian_neighbourhood
+from core.labels.classes import Priority
 from core.labels.config import LabelConfig
 from core.labels.lane_geometry import LaneGeometry, lane_geometry
-from core.logs.contract import PerceptionFrame
+from core.logs.contract import EgoPose, PerceptionFrame, PlannedTrajectory
 from core.logs.tracks import Track
-from core.models.candidate_inputs import exit_inputs, history_window, lane_sequence_inputs
-from core.models.extension import extend
-from core.models.inputs import current_pose, gaussian_covariances, history_inputs, to_map_covariances, to_map_points
+from core.onboard.dispatch import DispatchConfig, role_of
 from core.onboard.history import BufferConfig, ObstacleBuffers
-from core.onboard.scene import FrameScene, frame_scene
-from core.trajectory.config import GenerationConfig
-from core.trajectory.cost import CostWeights
-from core.trajectory.generate import generate
-from core.trajectory.intentions import row_intentions
-from core.trajectory.state import states_from_history
+from core.onboard.rows import FrameRows
+from core.onboard.runners import (
+    HORIZON_STEPS,
+    INTENTION_MODELS,
+    NUMPY_MODELS,
+    Generation,
+    NumpyTrajectory,
+    OnnxClasses,
+    OnnxTrajectory,
+    Rasterizer,
+)
+from core.onboard.scene import frame_scene
+from core.raster.agents import agents_from_tracks
+from core.raster.config import RasterConfig
+from core.raster.static_layer import StaticLayer
 
-HORIZON_STEPS = 80  # 8 s at 0.1 s
-# Per obstacle type, the models to use, first available first.
-DEFAULT_DISPATCH = {"vehicle": ("generation", "lstm", "kalman", "constant_velocity"),
-                    "pedestrian": ("kalman", "constant_velocity"),
-                    "other": ("kalman", "constant_velocity")}
-_NUMPY_MODELS = ("kalman", "constant_velocity")
+__all__ = ["HORIZON_STEPS", "VEHICLE", "ObstaclePrediction", "Predictor"]
+
 VEHICLE = TYPE_CODES["vehicle"]
 
 
@@ -57,22 +61,7 @@ class ObstaclePrediction:
     points: np.ndarray  # (80, 2) map frame, 0.1 s to 8 s
     covariances: np.ndarray | None  # (80, 2, 2)
     probability: float = 1.0
-
-
-@dataclass(slots=True)
-class FrameRows:
-    """A frame's obstacles as model inputs: the `history` rows and, with a map, their scene."""
-
-    history: FeatureTable
-    scene: FrameScene | None
-
-    def take(self, rows: np.ndarray) -> FrameRows:
-        scene = None
-        if self.scene is not None:
-            s = self.scene
-            scene = FrameScene({sub: {k: v[rows] for k, v in cols.items()} for sub, cols in s.features.items()},
-                               {k: v[rows] for k, v in s.labels.items()}, s.sequences)
-        return FrameRows(self.history.take(rows), scene)
+    role: str = ""  # core.onboard.dispatch.ROLES
 
 
 def _last_sample(track: Track) -> Track:
@@ -80,157 +69,131 @@ def _last_sample(track: Track) -> Track:
                                                  ("timestamps_ns", "x", "y", "heading", "vx", "vy", "length", "width")))
 
 
-def _ort_session(graph: bytes):  # noqa: ANN202 - onnxruntime.InferenceSession
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.log_severity_level = 3
-    return ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
-
-
-class _OnnxTrajectory:
-    def __init__(self, graph: bytes, signature: dict) -> None:
-        self.session = _ort_session(graph)
-        out = signature["outputs"][0]
-        self.uncertainty = len(out["channels"]) == 5
-        self.step_s = float(out["step_s"])
-
-    def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
-        hist = rows.history.columns
-        (out,) = self.session.run(None, {"history": history_inputs(hist)})
-        out = out.astype(np.float64)
-        cov = gaussian_covariances(out[..., 2:4], out[..., 4]) if self.uncertainty else None
-        pts, cov = extend(out[..., :2], cov, self.step_s, HORIZON_STEPS, hist["type"] != TYPE_CODES["pedestrian"])
-        origin, heading = current_pose(hist)
-        return to_map_points(pts, origin, heading), (to_map_covariances(cov, heading) if self.uncertainty else None)
+def _section(manifest: dict, name: str, cls: type) -> Any:
+    """A job config section the bundle was built with (labels, history, pedestrian), else the default."""
+    doc = (manifest.get("config") or {}).get(name) or {}
+    known = {f.name for f in dataclasses.fields(cls)}
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc.items() if k in known})
 
 
-class _NumpyTrajectory:
-    def __init__(self, doc: dict) -> None:
-        from core.models.registry import model_class  # the analytic baselines import no torch
-
-        self.model = model_class(doc["model"]).load_document(doc)
-
-    def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
-        pred = self.model.predict({"history": rows.history.columns}, HORIZON_STEPS)
-        return pred.points, pred.covariances
+@dataclass(slots=True)
+class _Loaded:
+    runners: dict
+    intentions: dict
+    geom: LaneGeometry | None
+    rasterizer: Rasterizer | None
 
 
-class _OnnxClasses:
-    """An intention model: probabilities over its candidate slots, renormalised as predict_classes does."""
+def _load_models(manifest: dict, files: dict[str, bytes], threads: int | None) -> _Loaded:
+    geom = rasterizer = None
+    if manifest.get("map"):
+        from core.maps.index import MapIndex
+        from core.maps.io import load_map
 
-    def __init__(self, name: str, graph: bytes, signature: dict, doc: dict) -> None:
-        self.session = _ort_session(graph)
-        self.history_steps = int(signature["inputs"][0]["shape"][1])
-        points = int(doc["config"].get("lane_points", 10))
-        self.build = (lambda f: exit_inputs(f["junction"])) if name == "junction_exit" else \
-            (lambda f: lane_sequence_inputs(f["lane_sequence"], points))
-
-    def probabilities(self, rows: FrameRows) -> np.ndarray:
-        candidates, mask = self.build(rows.scene.features)
-        (p,) = self.session.run(None, {"history": history_window(rows.history.columns, self.history_steps),
-                                       "candidates": candidates, "mask": mask})
-        p = p.astype(np.float64)
-        total = p.sum(axis=1, keepdims=True)
-        return np.divide(p, total, out=np.zeros_like(p), where=total > 0)
-
-
-class _Generation:
-    """Trajectories generated along each vehicle's intentions, ranked with the area's tuned θ."""
-
-    def __init__(self, cost: dict, geom: LaneGeometry, step_s: float) -> None:
-        self.weights = CostWeights(**cost["weights"])
-        generation = cost["generation"]
-        self.cfg = GenerationConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in generation.items()})
-        self.geom, self.step_s = geom, step_s
-
-    def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
-        hist, scene = rows.history.columns, rows.scene
-        states = states_from_history(hist, self.step_s, self.cfg)
-        out = np.zeros((len(states), HORIZON_STEPS, 2))
-        exit_p, seq_p = priors.get("junction_exit"), priors.get("lane_sequence")
-        for i, state in enumerate(states):
-            row = {k: v[i] for k, v in scene.labels.items()}
-            intents = row_intentions(self.geom, state, row, scene.sequences, self.cfg,
-                                     None if exit_p is None else exit_p[i], None if seq_p is None else seq_p[i])
-            out[i] = generate(state, intents, self.weights, self.cfg).best[:HORIZON_STEPS]
-        return out, None
+        geom = lane_geometry(MapIndex(load_map(files[manifest["map"]["path"]])))
+    raster = manifest.get("raster")
+    if raster:
+        rasterizer = Rasterizer(StaticLayer.from_bytes(files[raster["static_layer"]]),
+                                RasterConfig.from_dict(raster["config"]))
+    runners: dict = {}
+    intentions: dict = {}
+    for name, entry in manifest["models"].items():
+        signature = entry.get("signature") or {}
+        inputs = {i["name"] for i in signature.get("inputs", [])}
+        onnx = entry.get("backend") == "onnx"
+        if entry.get("output") == "trajectory" and onnx and "history" in inputs:
+            if "raster" in inputs and rasterizer is None:
+                continue  # a bundle from before rasters were bundled: its raster model cannot run here
+            runners[name] = OnnxTrajectory(name, files[entry["artifacts"]["model.onnx"]], signature, rasterizer,
+                                           threads)
+        elif entry.get("output") == "trajectory" and name in NUMPY_MODELS:
+            runners[name] = NumpyTrajectory(json.loads(files[entry["path"]]))
+        elif name in INTENTION_MODELS and geom is not None and onnx:
+            intentions[name] = OnnxClasses(name, files[entry["artifacts"]["model.onnx"]], signature,
+                                           json.loads(files[entry["path"]]), threads)
+    cost = manifest.get("trajectory_cost") or {}
+    if geom is not None and cost.get("weights") and cost.get("generation"):
+        runners["generation"] = Generation(cost, geom)
+    if not runners:
+        raise BundleError("the bundle has no model this runtime can run", models=",".join(manifest["models"]))
+    return _Loaded(runners, intentions, geom, rasterizer)
 
 
 class Predictor:
-    def __init__(self, manifest: dict, runners: dict, intentions: dict, geom: LaneGeometry | None,
-                 buffers: ObstacleBuffers) -> None:
-        self.manifest, self.runners, self.intentions, self.geom, self.buffers = (
-            manifest, runners, intentions, geom, buffers)
-        self.label_config = LabelConfig()
+    def __init__(self, manifest: dict, loaded: _Loaded, buffers: ObstacleBuffers) -> None:
+        self.manifest, self.buffers = manifest, buffers
+        self.runners, self.intentions = loaded.runners, loaded.intentions
+        self.geom, self.rasterizer = loaded.geom, loaded.rasterizer
+        onboard = manifest.get("onboard") or {}
+        self.dispatch_config = DispatchConfig.from_dict(onboard["dispatch"]) if "dispatch" in onboard \
+            else DispatchConfig()
+        self.dispatch = self.dispatch_config.resolve(set(self.runners))
+        self.label_config = _section(manifest, "labels", LabelConfig)
+        self.history_config = buffers.history
+        # Every model's inputs, not only the dispatched ones': replay measures each model on every window.
+        runners = self.runners.values()
+        self.pedestrian_config = _section(manifest, "pedestrian", PedestrianNeighbourhoodConfig) if any(
+            "neighbours" in getattr(r, "inputs", ()) for r in runners) else None
+        self.needs_agents = any(getattr(r, "raster_px", None) for r in runners)
 
     @classmethod
-    def from_bundle(cls, path: Path | str, buffer_config: BufferConfig | None = None) -> Predictor:
+    def from_bundle(cls, path: Path | str, buffer_config: BufferConfig | None = None,
+                    threads: int | None = None) -> Predictor:
         """Load a bundle whose hashes check out (a vehicle installs it with `fleetcast pull --install`,
-        which verifies its signature first)."""
+        which verifies its signature first). `threads`: onnxruntime's intra-op threads (default: its own)."""
         manifest, files = read_verified_bundle(Path(path))
-        runners: dict = {}
-        intentions: dict = {}
-        geom = None
-        if manifest.get("map"):
-            from core.maps.index import MapIndex
-            from core.maps.io import load_map
+        loaded = _load_models(manifest, files, threads)
+        buffers = ObstacleBuffers(buffer_config, _section(manifest, "history", HistoryConfig))
+        return cls(manifest, loaded, buffers)
 
-            geom = lane_geometry(MapIndex(load_map(files[manifest["map"]["path"]])))
-        for name, entry in manifest["models"].items():
-            signature = entry.get("signature") or {}
-            inputs = [i["name"] for i in signature.get("inputs", [])]
-            if entry.get("output") == "trajectory" and entry.get("backend") == "onnx" and inputs == ["history"]:
-                runners[name] = _OnnxTrajectory(files[entry["artifacts"]["model.onnx"]], signature)
-            elif entry.get("output") == "trajectory" and name in _NUMPY_MODELS:
-                runners[name] = _NumpyTrajectory(json.loads(files[entry["path"]]))
-            elif name in ("junction_exit", "lane_sequence") and geom is not None and entry.get("backend") == "onnx":
-                intentions[name] = _OnnxClasses(name, files[entry["artifacts"]["model.onnx"]], signature,
-                                                json.loads(files[entry["path"]]))
-        cost = manifest.get("trajectory_cost") or {}
-        if geom is not None and cost.get("weights") and cost.get("generation"):
-            runners["generation"] = _Generation(cost, geom, float(cost["generation"]["step_s"]))
-        if not runners:
-            raise BundleError("the bundle has no model this runtime can run", models=",".join(manifest["models"]))
-        return cls(manifest, runners, intentions, geom, ObstacleBuffers(buffer_config))
-
-    def model_for(self, type_code: int) -> str:
-        kind = {VEHICLE: "vehicle", TYPE_CODES["pedestrian"]: "pedestrian"}.get(int(type_code), "other")
-        for name in DEFAULT_DISPATCH[kind]:
-            if name in self.runners:
-                return name
-        raise BundleError("no model of the bundle serves this obstacle type", type=kind)
-
-    def observe(self, frame: PerceptionFrame) -> FrameRows:
-        """Take a frame into the buffers; the model inputs of its obstacles."""
+    def observe(self, frame: PerceptionFrame, ego: EgoPose | None = None,
+                plan: PlannedTrajectory | None = None) -> FrameRows:
+        """Take a frame, with the ego's latest pose and plan, into the buffers; the model inputs of its
+        obstacles."""
         self.buffers.add(frame)
-        table = self.buffers.history_now()
-        scene = None
+        tracks = self.buffers.current_tracks()
+        table = current_history("onboard", tracks, self.history_config)
+        rows = FrameRows(table)
         if self.geom is not None and len(table):
-            # The scene features of a sample depend on that sample and the map only: the last sample of
-            # each track is all frame_scene needs.
-            tracks = {str(t): _last_sample(self.buffers.track(str(t))) for t in table.obstacle_ids}
-            scene = frame_scene(tracks, self.geom, self.label_config)
-        return FrameRows(table, scene)
+            # The scene of a sample depends on that sample, the map and the ego only: each track's last
+            # sample is all frame_scene needs.
+            last = {t: _last_sample(tr) for t, tr in tracks.items()}
+            rows.scene = frame_scene(last, self.geom, self.label_config, ego, plan)
+        if self.pedestrian_config is not None:
+            rows.pedestrian = current_pedestrian_neighbourhood(tracks, self.pedestrian_config)
+        if self.needs_agents:
+            c = self.rasterizer.config
+            agents = agents_from_tracks(tracks, int(frame.timestamp_ns), c.history_s, c.step_s, c.max_gap_s)
+            rows.agents = np.empty(len(table), object)
+            for i, track_id in enumerate(table.obstacle_ids.tolist()):
+                rows.agents[i] = (agents, agents.index(str(track_id)))
+        return rows
 
     def run(self, name: str, rows: FrameRows) -> tuple[np.ndarray, np.ndarray | None]:
         """One model on a batch of rows: points (n, 80, 2) and covariances or None."""
         priors = {n: m.probabilities(rows) for n, m in self.intentions.items()} if name == "generation" else {}
         return self.runners[name].predict(rows, priors)
 
-    def predict(self, frame: PerceptionFrame) -> list[ObstaclePrediction]:
-        return self.predict_rows(self.observe(frame))
+    def roles(self, rows: FrameRows) -> np.ndarray:
+        types = rows.history.columns["type"]
+        priority = rows.scene.labels["priority"] if rows.scene is not None else \
+            np.full(len(types), int(Priority.NORMAL))
+        return np.array([role_of(int(t), int(p)) for t, p in zip(types, priority, strict=True)], dtype=object)
+
+    def predict(self, frame: PerceptionFrame, ego: EgoPose | None = None,
+                plan: PlannedTrajectory | None = None) -> list[ObstaclePrediction]:
+        return self.predict_rows(self.observe(frame, ego, plan))
 
     def predict_rows(self, rows: FrameRows) -> list[ObstaclePrediction]:
-        """The dispatched predictions of an observed frame's rows."""
+        """The dispatched predictions of an observed frame's rows, one batch per model."""
         table = rows.history
-        types = table.columns["type"]
-        chosen = np.array([self.model_for(t) for t in types]) if len(table) else np.array([], str)
+        roles = self.roles(rows) if len(table) else np.array([], object)
+        chosen = np.array([self.dispatch[r] for r in roles], dtype=object)
         out: list[ObstaclePrediction] = []
         for name in sorted(set(chosen.tolist())):
             idx = np.flatnonzero(chosen == name)
             points, covs = self.run(name, rows.take(idx))
             for k, r in enumerate(idx.tolist()):
                 out.append(ObstaclePrediction(str(table.obstacle_ids[r]), name, points[k],
-                                              None if covs is None else covs[k]))
+                                              None if covs is None else covs[k], role=str(roles[r])))
         return out

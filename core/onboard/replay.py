@@ -15,12 +15,11 @@ from typing import Any
 import numpy as np
 
 from core.evaluation.metrics import EvaluationConfig, evaluate_predictions, select_windows
-from core.features.annotate import AnnotateConfig, annotate_tracks
-from core.features.table import FeatureTable
-from core.logs.contract import DriveLog
+from core.features.annotate import TYPE_CODES, AnnotateConfig, annotate_tracks
+from core.logs.contract import DriveLog, EgoPose, PlannedTrajectory
 from core.logs.tracks import tracks_from_log
-from core.onboard.predictor import VEHICLE, FrameRows, ObstaclePrediction, Predictor
-from core.onboard.scene import FrameScene
+from core.onboard.predictor import VEHICLE, ObstaclePrediction, Predictor
+from core.onboard.rows import stack_rows
 
 
 @dataclass(slots=True)
@@ -34,18 +33,20 @@ def replay(predictor: Predictor, log: DriveLog, evaluation: EvaluationConfig | N
            annotate: AnnotateConfig | None = None) -> Replay:
     evaluation, annotate = evaluation or EvaluationConfig(), annotate or AnnotateConfig()
     frames, observed = [], []
+    localization = Localization(log)
     for frame in log.frames:
-        rows = predictor.observe(frame)
+        rows = predictor.observe(frame, *localization.at(frame.timestamp_ns))
         frames.append((frame.timestamp_ns, predictor.predict_rows(rows)))
         observed.append(rows)
-    rows = _stack(observed)
+    rows = stack_rows(observed)
     h = rows.history
     windows = select_windows(h.timestamps_ns, h.obstacle_ids, h.columns["history_valid"], evaluation)
     labels = annotate_tracks(log.metadata.road_test_id, tracks_from_log(log), annotate)
     metrics = {}
     for name in predictor.runners:
-        # Generation predicts vehicles only, as the report's generation rows do.
-        sel = windows[h.columns["type"][windows] == VEHICLE] if name == "generation" else windows
+        # Generation predicts vehicles only and the pedestrian model pedestrians, as in the report.
+        only = {"generation": VEHICLE, "pedestrian": TYPE_CODES["pedestrian"]}.get(name)
+        sel = windows if only is None else windows[h.columns["type"][windows] == only]
         sub = rows.take(sel)
         at = labels.align_to(sub.history)
         future, valid = labels.columns["future_xy"][at], labels.columns["future_valid"][at]
@@ -57,23 +58,23 @@ def replay(predictor: Predictor, log: DriveLog, evaluation: EvaluationConfig | N
     return Replay(frames, metrics, int(len(windows)))
 
 
-def _stack(frames: list[FrameRows]) -> FrameRows:
-    tables = [f.history for f in frames]
-    names = tables[0].columns
-    history = FeatureTable("onboard", np.concatenate([t.obstacle_ids for t in tables]),
-                           np.concatenate([t.timestamps_ns for t in tables]),
-                           {k: np.concatenate([t.columns[k] for t in tables]) for k in names})
-    scenes = [f.scene for f in frames if f.scene is not None]
-    if not scenes:
-        return FrameRows(history, None)
-    # Candidate ids index each frame's own sequence list: shift them onto the concatenated one.
-    sequences, shifted = [], []
-    for sc in scenes:
-        ids = sc.labels["lane_sequence_candidates"]
-        shifted.append(np.where(ids >= 0, ids + len(sequences), -1))
-        sequences += sc.sequences
-    labels = {k: np.concatenate([sc.labels[k] for sc in scenes]) for k in scenes[0].labels}
-    labels["lane_sequence_candidates"] = np.concatenate(shifted)
-    features = {sub: {k: np.concatenate([sc.features[sub][k] for sc in scenes]) for k in cols}
-                for sub, cols in scenes[0].features.items()}
-    return FrameRows(history, FrameScene(features, labels, sequences))
+class Localization:
+    """The ego's messages of a log as the frames meet them: the pose nearest each frame (as the
+    annotation takes it) and the latest plan not newer than it."""
+
+    def __init__(self, log: DriveLog) -> None:
+        self.poses = sorted(log.ego_poses, key=lambda p: p.timestamp_ns)
+        self.plans = sorted(log.plans, key=lambda p: p.timestamp_ns)
+        self.pose_ts = np.array([p.timestamp_ns for p in self.poses], np.int64)
+        self.plan_ts = np.array([p.timestamp_ns for p in self.plans], np.int64)
+
+    def at(self, t_ns: int) -> tuple[EgoPose | None, PlannedTrajectory | None]:
+        pose = plan = None
+        if len(self.poses):
+            j = int(np.searchsorted(self.pose_ts, t_ns))
+            near = [k for k in (j - 1, j) if 0 <= k < len(self.poses)]
+            pose = self.poses[min(near, key=lambda k: (abs(int(self.pose_ts[k]) - t_ns), k))]
+        k = int(np.searchsorted(self.plan_ts, t_ns, side="right")) - 1
+        if k >= 0:
+            plan = self.plans[k]
+        return pose, plan

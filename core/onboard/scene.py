@@ -1,6 +1,7 @@
 """The map-based features of a frame's obstacles, from their buffered tracks, with the annotation's own
 functions: lane assignment, candidate lane sequences, junction exits and the `lane_sequence` and
-`junction` sub-keys (core/labels). Each depends only on an obstacle's current sample and the map, so a
+`junction` sub-keys (core/labels), and each obstacle's priority against the ego's pose and plan
+(core/labels/priority.py). Each depends only on an obstacle's current sample, the map and the ego, so a
 frame gives the rows the log-wide annotation gives at that time."""
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from core.labels.junction_exit import label_exits
 from core.labels.lane_assignment import assign_lanes
 from core.labels.lane_features import junction_exit_features, lane_sequence_features
 from core.labels.lane_geometry import LaneGeometry
+from core.labels.priority import label_priority
+from core.logs.contract import DriveLog, EgoPose, PlannedTrajectory
 from core.logs.tracks import Track
 
 
@@ -27,8 +30,11 @@ class FrameScene:
     sequences: list[tuple[int, ...]]  # lane codes of the candidate ids in labels["lane_sequence_candidates"]
 
 
-def frame_scene(tracks: Mapping[str, Track], geom: LaneGeometry, config: LabelConfig) -> FrameScene:
-    """Rows in track-id order (as core.features.history.current_history), each at its track's last sample."""
+def frame_scene(tracks: Mapping[str, Track], geom: LaneGeometry, config: LabelConfig,
+                ego: EgoPose | None = None, plan: PlannedTrajectory | None = None) -> FrameScene:
+    """Rows in track-id order (as core.features.history.current_history), each at its track's last sample.
+    Without an ego pose (or one further than pose_max_gap_s from the frame) every obstacle is NORMAL, as in
+    the annotation of a log without one."""
     batch = build_batch(tracks, config)
     last = batch.offsets[1:] - 1
     a = assign_lanes(batch, geom, config)
@@ -36,8 +42,10 @@ def frame_scene(tracks: Mapping[str, Track], geom: LaneGeometry, config: LabelCo
     exits = label_exits(batch, geom, a, config)
     lane_f = lane_sequence_features(batch, geom, a, cands, config)
     exit_f = junction_exit_features(batch, geom, exits)
+    ego_log = DriveLog([], ego_poses=[ego] if ego is not None else [], plans=[plan] if plan is not None else [])
+    priority, _ = label_priority(batch, ego_log, geom, config)
     labels = {"lane_index": a.lane, "scenario": exits.scenario, "exit_slot_lanes": exits.slots,
-              "lane_sequence_candidates": cands.ids}
+              "lane_sequence_candidates": cands.ids, "priority": priority}
     return FrameScene({"lane_sequence": {k: v[last] for k, v in lane_f.items()},
                        "junction": {k: v[last] for k, v in exit_f.items()}},
                       {k: v[last] for k, v in labels.items()}, list(cands.sequences))

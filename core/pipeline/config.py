@@ -15,6 +15,7 @@ from core.features.history import HistoryConfig
 from core.features.pedestrian import PedestrianNeighbourhoodConfig
 from core.labels.config import LabelConfig
 from core.models.registry import DEFAULT_MODELS, model_class
+from core.onboard.dispatch import DispatchConfig
 from core.pipeline.checks import number, numbers
 from core.trajectory.config import GenerationConfig
 from core.tuning.config import AutoTuneConfig
@@ -65,6 +66,7 @@ class JobConfig:
     training: TrainingWindowsConfig = field(default_factory=TrainingWindowsConfig)
     generation: GenerationConfig = field(default_factory=GenerationConfig)
     autotune: AutoTuneConfig = field(default_factory=AutoTuneConfig)
+    onboard: DispatchConfig = field(default_factory=DispatchConfig)  # which model runs which obstacle
     models: tuple[str, ...] = DEFAULT_MODELS
     model_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -87,12 +89,13 @@ def _build(cls: type, section: str, overrides: dict[str, Any]) -> Any:
 
 def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> JobConfig:
     """Defaults plus overrides: {"annotate": {...}, "history": {...}, "evaluation": {...}, "tune": {...},
-    "generation": {...}, "autotune": {...},
+    "generation": {...}, "autotune": {...}, "onboard": {"vehicle_caution": [...], ...},
     "models": {"kalman": {...}}}. Unknown sections or keys are errors, not silently ignored."""
     overrides = dict(overrides or {})
     sections = {"annotate": AnnotateConfig, "history": HistoryConfig, "evaluation": EvaluationConfig,
                 "tune": TuneConfig, "labels": LabelConfig, "pedestrian": PedestrianNeighbourhoodConfig,
-                "training": TrainingWindowsConfig, "generation": GenerationConfig, "autotune": AutoTuneConfig}
+                "training": TrainingWindowsConfig, "generation": GenerationConfig, "autotune": AutoTuneConfig,
+                "onboard": DispatchConfig}
     unknown = set(overrides) - set(sections) - {"models"}
     if unknown:
         raise ConfigError(f"unknown config section(s) {sorted(unknown)}; known: {sorted([*sections, 'models'])}")
@@ -123,7 +126,7 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
 
 def config_from_dict(doc: dict[str, Any]) -> JobConfig:
     sections = {k: doc[k] for k in ("annotate", "history", "evaluation", "tune", "labels", "pedestrian",
-                                           "training", "generation", "autotune") if k in doc}
+                                           "training", "generation", "autotune", "onboard") if k in doc}
     return job_config(list(doc["models"]), {**sections, "models": doc.get("model_overrides", {})})
 
 

@@ -22,7 +22,6 @@ from torch import nn
 
 from core.errors import ConfigError
 from core.features.annotate import TYPE_CODES
-from core.features.pedestrian import NO_NEIGHBOUR
 from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
 from core.models.extension import extend
 from core.models.inputs import (
@@ -42,11 +41,10 @@ from core.models.neural.training import (
     training_fields,
 )
 from core.models.neural.trajectory_net import masked_mse
+from core.models.pedestrian_inputs import NEIGHBOUR_CHANNELS, neighbour_inputs
 from core.pipeline.checks import number
 
 PREDICT_BATCH = 256
-_TYPE_NAMES = [name for name, _ in sorted(TYPE_CODES.items(), key=lambda kv: kv[1])]
-NEIGHBOUR_CHANNELS = ("rel_x", "rel_y", "valid", *(f"is_{name}" for name in _TYPE_NAMES))
 PEDESTRIAN = TYPE_CODES["pedestrian"]
 MASKED_SCORE = -1e4  # added to masked attention scores: exp() underflows to 0, and no -inf to make NaN
 
@@ -92,21 +90,6 @@ class PedestrianConfig(TrainingConfig):
             raise ConfigError("models.pedestrian.cv_residual must be true or false", section=s, key="cv_residual")
         if self.loss not in LOSSES:
             raise ConfigError(f"models.pedestrian.loss must be one of {sorted(LOSSES)}", section=s, key="loss")
-
-
-def neighbour_inputs(pedestrian: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """The `pedestrian` sub-key's columns → (neighbours (N, K, H, 7) float32 in NEIGHBOUR_CHANNELS, zero
-    where invalid; neighbour_mask (N, K) float32, 1 where the slot holds somebody). Training and the
-    onboard runtime build the ONNX inputs with this one function."""
-    valid = pedestrian["neighbour_valid"]
-    types = pedestrian["neighbour_type"].astype(np.int64)
-    v = valid.astype(np.float32)[..., None]
-    xy = pedestrian["neighbour_xy"].astype(np.float32) / POSITION_SCALE_M
-    onehot = (types[..., None] == np.arange(len(_TYPE_NAMES))).astype(np.float32)
-    onehot = np.broadcast_to(onehot[:, :, None, :], valid.shape + (len(_TYPE_NAMES),))
-    out = np.concatenate([xy, v, onehot], axis=-1) * v
-    mask = (valid.any(axis=-1) & (types != NO_NEIGHBOUR)).astype(np.float32)
-    return np.ascontiguousarray(out), mask
 
 
 class PedestrianNet(nn.Module):
@@ -262,9 +245,9 @@ class PedestrianModel(TorchModel):
              "channels": list(HISTORY_CHANNELS), "built_by": "core.models.inputs.history_inputs"},
             {"name": "neighbours", "dtype": "float32", "shape": ["batch", k, hn, len(NEIGHBOUR_CHANNELS)],
              "channels": list(NEIGHBOUR_CHANNELS), "frame": "target pedestrian (x forward, y left), metres / 10",
-             "built_by": "core.models.neural.pedestrian.neighbour_inputs"},
+             "built_by": "core.models.pedestrian_inputs.neighbour_inputs"},
             {"name": "neighbour_mask", "dtype": "float32", "shape": ["batch", k], "values": "1 occupied, 0 empty",
-             "built_by": "core.models.neural.pedestrian.neighbour_inputs"},
+             "built_by": "core.models.pedestrian_inputs.neighbour_inputs"},
         ]
         outputs = [{"name": "trajectory", "dtype": "float32", "shape": ["batch", self.config.steps, 2],
                     "channels": ["x", "y"], "frame": "obstacle (x forward, y left), metres",

@@ -25,8 +25,8 @@ from core.models.neural.pedestrian import (
     PedestrianModel,
     PedestrianNet,
     masked_distance,
-    neighbour_inputs,
 )
+from core.models.pedestrian_inputs import neighbour_inputs
 from tests.support import ArrayTrack
 
 STEP_NS = 100_000_000

@@ -1,0 +1,155 @@
+"""Onboard dispatch by type and priority, with the semantic-map and pedestrian models: frame by frame on a
+simulated log with an ego and its plans, the runtime gives each obstacle the annotation's priority, runs
+the model its role names, and each model's output equals the offline model's on the same rows."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from core.errors import BundleError, ConfigError
+from core.features.history import HistoryConfig, extract_history
+from core.features.pedestrian import extract_pedestrian_neighbourhood
+from core.labels.annotate import annotate_labels
+from core.logs.tracks import tracks_from_log
+from core.maps.index import MapIndex
+from core.models.base import TrainingData
+from core.onboard.dispatch import DispatchConfig
+from core.onboard.predictor import HORIZON_STEPS, Predictor
+from core.onboard.replay import Localization
+from core.pipeline.config import job_config
+from core.raster import RasterConfig
+from core.raster.source import SceneRasterSource
+from core.raster.static_layer import StaticLayer
+from core.sim import demo_map, simulate
+from tests.core.onboard.bundles import TINY, untrained_models, write_onboard_bundle
+
+ROLE_OF_PRIORITY = {0: "vehicle_normal", 1: "vehicle_caution", 2: "vehicle_ignore"}
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    torch.set_num_threads(1)
+    models = untrained_models(TINY)
+    path = write_onboard_bundle(tmp_path_factory.mktemp("onboard") / "b.tar", models)
+    # Seed 9 has caution, normal and ignore vehicles (the ego passes some) and pedestrians.
+    log = simulate(9, duration_s=10.0, n_vehicles=14, n_pedestrians=4)
+    return path, models, log
+
+
+def _offline(log, models):
+    tracks = tracks_from_log(log)
+    hist = extract_history("rt", tracks, HistoryConfig())
+    ped = extract_pedestrian_neighbourhood("rt", tracks)
+    graph = demo_map()
+    labels = annotate_labels("rt", log, graph, MapIndex(graph))
+    priority = {(str(o), int(t)): int(p) for o, t, p in
+                zip(labels.obstacle_ids, labels.timestamps_ns, labels.columns["priority"], strict=True)}
+    layer = StaticLayer.from_bytes(__import__("core.raster", fromlist=["x"]).render_static_layer(
+        graph, RasterConfig()).to_bytes())
+    return hist, ped, priority, SceneRasterSource(layer, RasterConfig(), [tracks])
+
+
+def test_each_obstacle_gets_its_roles_model_and_the_offline_models_output(setup):
+    path, models, log = setup
+    hist, ped, priority, rasters = _offline(log, models)
+    predictor = Predictor.from_bundle(path)
+    localization = Localization(log)
+    roles_seen: dict[str, set] = {}
+    checked = 0
+    for i, frame in enumerate(log.frames):
+        rows = predictor.observe(frame, *localization.at(frame.timestamp_ns))
+        preds = predictor.predict_rows(rows)
+        for p in preds:
+            roles_seen.setdefault(p.role, set()).add(p.model)
+        ids = rows.history.obstacle_ids
+        types = rows.history.columns["type"]
+        t_ns = int(frame.timestamp_ns)
+        expected = [("pedestrian" if t == 1 else "other") if t != 0 else ROLE_OF_PRIORITY[priority[(str(o), t_ns)]]
+                    for o, t in zip(ids, types, strict=True)]
+        assert [p.role for p in sorted(preds, key=lambda p: p.track_id)] == expected
+        if i % 10 or i < 20:
+            continue
+        at = np.flatnonzero(hist.timestamps_ns == frame.timestamp_ns)
+        assert [str(o) for o in hist.obstacle_ids[at]] == [str(o) for o in ids]
+        feats = {"history": {k: v[at] for k, v in hist.columns.items()},
+                 "pedestrian": {k: v[at] for k, v in ped.columns.items()}}
+        data = TrainingData(feats, np.zeros((len(at), 0, 2)), np.zeros((len(at), 0), bool), 0.1,
+                            keys={"obstacle_id": hist.obstacle_ids[at], "timestamp_ns": hist.timestamps_ns[at]},
+                            log_index=np.zeros(len(at), np.int64), rasters=rasters)
+        # The semantic-map model on every row: rasters drawn onboard from the buffers, offline from the log.
+        ref = models["semantic_lstm_uncertainty"].predict_data(data, HORIZON_STEPS)
+        got, cov = predictor.run("semantic_lstm_uncertainty", rows)
+        assert np.abs(got - ref.points).max() < 1e-3
+        # float32 inference: covariances agree to 1e-4 of their scale (the variances reach 10² m² here).
+        scale = np.abs(ref.covariances).max(axis=(-2, -1), keepdims=True)
+        assert (np.abs(cov - ref.covariances) / scale).max() < 1e-4, (np.abs(cov - ref.covariances) / scale).max()
+        # The pedestrian model on the pedestrians, its neighbours built from the buffers.
+        peds = np.flatnonzero(types == 1)
+        assert np.array_equal(rows.pedestrian["neighbour_type"], ped.columns["neighbour_type"][at])
+        assert np.abs(rows.pedestrian["neighbour_xy"] - ped.columns["neighbour_xy"][at]).max() < 1e-4
+        ref = models["pedestrian"].predict(feats, HORIZON_STEPS).points[peds]
+        got, _ = predictor.run("pedestrian", rows.take(peds))
+        assert np.abs(got - ref).max() < 1e-3
+        checked += 1
+    assert checked >= 5
+    assert roles_seen == {"vehicle_caution": {"semantic_lstm_uncertainty"}, "vehicle_normal": {"generation"},
+                          "vehicle_ignore": {"constant_velocity"}, "pedestrian": {"pedestrian"}}
+
+
+def test_the_bundles_dispatch_decides(setup, tmp_path):
+    _, models, log = setup
+    path = write_onboard_bundle(tmp_path / "b.tar", models, generation=False,
+                                onboard={"vehicle_caution": ["lstm"], "vehicle_normal": ["kalman"],
+                                         "vehicle_ignore": ["kalman"], "pedestrian": ["constant_velocity"],
+                                         "other": ["kalman"]})
+    predictor = Predictor.from_bundle(path)
+    localization = Localization(log)
+    used = set()
+    for frame in log.frames:
+        used |= {(p.role, p.model) for p in predictor.predict(frame, *localization.at(frame.timestamp_ns))}
+    assert used == {("vehicle_caution", "lstm"), ("vehicle_normal", "kalman"), ("vehicle_ignore", "kalman"),
+                    ("pedestrian", "constant_velocity")}
+
+
+def test_without_an_ego_every_vehicle_is_normal(setup):
+    path, _, log = setup
+    predictor = Predictor.from_bundle(path)
+    roles = {p.role for frame in log.frames[:30] for p in predictor.predict(frame)}
+    assert roles == {"vehicle_normal", "pedestrian"}
+
+
+def test_a_role_the_bundle_cannot_serve_fails_the_load(setup, tmp_path):
+    _, models, _ = setup
+    only = {k: models[k] for k in ("lstm",)}
+    path = write_onboard_bundle(tmp_path / "b.tar", only, generation=False)
+    with pytest.raises(BundleError, match="serves onboard role 'vehicle_ignore'"):
+        Predictor.from_bundle(path)
+
+
+def test_dispatch_config_is_checked_where_it_is_set():
+    with pytest.raises(ConfigError, match="cannot run"):
+        job_config(None, {"onboard": {"vehicle_caution": ["semantic_lstm", "junction_exit"]}})
+    with pytest.raises(ConfigError, match="non-empty"):
+        DispatchConfig(pedestrian=())
+    with pytest.raises(BundleError, match="map roles"):
+        DispatchConfig.from_dict({"trucks": ["kalman"]})
+    assert job_config(None, {"onboard": {"pedestrian": ["kalman"]}}).onboard.pedestrian == ("kalman",)
+
+
+def test_the_full_runtime_imports_no_torch(setup):
+    path, _, _ = setup
+    code = ("import sys; from core.onboard.predictor import Predictor; from core.onboard.replay import Localization; "
+            "from core.sim import simulate; "
+            f"p = Predictor.from_bundle({json.dumps(str(path))}); "
+            "log = simulate(9, duration_s=10.0, n_vehicles=14, n_pedestrians=4); loc = Localization(log); "
+            "models = {q.model for f in log.frames for q in p.predict(f, *loc.at(f.timestamp_ns))}; "
+            "assert {'semantic_lstm_uncertainty', 'pedestrian', 'generation'} <= models, models; "
+            "bad = [m for m in ('torch', 'fastapi', 'celery', 'sqlalchemy') if m in sys.modules]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
