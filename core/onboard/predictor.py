@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ from core.features.pedestrian import PedestrianNeighbourhoodConfig, current_pede
 from core.labels.classes import Priority
 from core.labels.config import LabelConfig
 from core.labels.lane_geometry import LaneGeometry, lane_geometry
-from core.logs.contract import EgoPose, PerceptionFrame, PlannedTrajectory
+from core.logs.contract import DriveLog, EgoPose, PerceptionFrame, PlannedTrajectory
 from core.logs.tracks import Track
 from core.onboard.dispatch import DispatchConfig, role_of
 from core.onboard.history import BufferConfig, ObstacleBuffers
@@ -48,6 +49,7 @@ from core.onboard.scene import frame_scene
 from core.raster.agents import agents_from_tracks
 from core.raster.config import RasterConfig
 from core.raster.static_layer import StaticLayer
+from core.trajectory.ego_plan import plan_positions
 
 __all__ = ["HORIZON_STEPS", "VEHICLE", "ObstaclePrediction", "Predictor"]
 
@@ -104,8 +106,10 @@ def _load_models(manifest: dict, files: dict[str, bytes], threads: int | None) -
         if entry.get("output") == "trajectory" and onnx and "history" in inputs:
             if "raster" in inputs and rasterizer is None:
                 continue  # a bundle from before rasters were bundled: its raster model cannot run here
+            # A raster model runs beside the main thread (Predictor.predict_rows): one core fewer for it.
+            own = max(1, threads - 1) if threads and "raster" in inputs else threads
             runners[name] = OnnxTrajectory(name, files[entry["artifacts"]["model.onnx"]], signature, rasterizer,
-                                           threads)
+                                           own)
         elif entry.get("output") == "trajectory" and name in NUMPY_MODELS:
             runners[name] = NumpyTrajectory(json.loads(files[entry["path"]]))
         elif name in INTENTION_MODELS and geom is not None and onnx:
@@ -135,6 +139,12 @@ class Predictor:
         self.pedestrian_config = _section(manifest, "pedestrian", PedestrianNeighbourhoodConfig) if any(
             "neighbours" in getattr(r, "inputs", ()) for r in runners) else None
         self.needs_agents = any(getattr(r, "raster_px", None) for r in runners)
+        self._pool: ThreadPoolExecutor | None = None
+
+    def _background(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="fleetcast-raster-model")
+        return self._pool
 
     @classmethod
     def from_bundle(cls, path: Path | str, buffer_config: BufferConfig | None = None,
@@ -161,6 +171,13 @@ class Predictor:
             rows.scene = frame_scene(last, self.geom, self.label_config, ego, plan)
         if self.pedestrian_config is not None:
             rows.pedestrian = current_pedestrian_neighbourhood(tracks, self.pedestrian_config)
+        generation = self.runners.get("generation")
+        if generation is not None and plan is not None and len(table):
+            cfg = generation.cfg
+            ahead = plan_positions(DriveLog([], plans=[plan]), np.array([frame.timestamp_ns]), cfg.step_s, cfg.steps,
+                                   self.label_config.plan_max_age_s)
+            if ahead is not None:
+                rows.ego_plan = np.repeat(ahead, len(table), axis=0)
         if self.needs_agents:
             c = self.rasterizer.config
             agents = agents_from_tracks(tracks, int(frame.timestamp_ns), c.history_s, c.step_s, c.max_gap_s)
@@ -185,14 +202,24 @@ class Predictor:
         return self.predict_rows(self.observe(frame, ego, plan))
 
     def predict_rows(self, rows: FrameRows) -> list[ObstaclePrediction]:
-        """The dispatched predictions of an observed frame's rows, one batch per model."""
+        """The dispatched predictions of an observed frame's rows, one batch per model.
+
+        The raster models (the CNN, the costliest run of a frame) run on a second thread while this one
+        generates and runs the rest: onnxruntime and OpenCV release the GIL, so on two cores the
+        frame takes about the longer of the two instead of their sum (bench/onboard.py)."""
         table = rows.history
         roles = self.roles(rows) if len(table) else np.array([], object)
         chosen = np.array([self.dispatch[r] for r in roles], dtype=object)
+        names = sorted(set(chosen.tolist()))
+        batches = {name: np.flatnonzero(chosen == name) for name in names}
+        pending = {name: self._background().submit(self.run, name, rows.take(batches[name]))
+                   for name in names if getattr(self.runners[name], "raster_px", None)}
+        results = {name: self.run(name, rows.take(batches[name])) for name in names if name not in pending}
+        results.update({name: future.result() for name, future in pending.items()})
         out: list[ObstaclePrediction] = []
-        for name in sorted(set(chosen.tolist())):
-            idx = np.flatnonzero(chosen == name)
-            points, covs = self.run(name, rows.take(idx))
+        for name in names:
+            idx = batches[name]
+            points, covs = results[name]
             for k, r in enumerate(idx.tolist()):
                 out.append(ObstaclePrediction(str(table.obstacle_ids[r]), name, points[k],
                                               None if covs is None else covs[k], role=str(roles[r])))

@@ -22,6 +22,7 @@ class FrameRows:
     scene: FrameScene | None = None
     pedestrian: dict[str, np.ndarray] | None = None  # the `pedestrian` sub-key's columns
     agents: np.ndarray | None = None  # (n,) objects: (core.raster.AgentsAtTime, index of the row's agent)
+    ego_plan: np.ndarray | None = None  # (n, T + 1, 2) the ego's planned positions at the generator's times
 
     def __len__(self) -> int:
         return len(self.history)
@@ -33,7 +34,8 @@ class FrameRows:
             scene = FrameScene({sub: {k: v[rows] for k, v in cols.items()} for sub, cols in s.features.items()},
                                {k: v[rows] for k, v in s.labels.items()}, s.sequences)
         pedestrian = None if self.pedestrian is None else {k: v[rows] for k, v in self.pedestrian.items()}
-        return FrameRows(self.history.take(rows), scene, pedestrian, None if self.agents is None else self.agents[rows])
+        return FrameRows(self.history.take(rows), scene, pedestrian, None if self.agents is None else self.agents[rows],
+                         None if self.ego_plan is None else self.ego_plan[rows])
 
 
 def stack_rows(frames: list[FrameRows]) -> FrameRows:
@@ -49,10 +51,16 @@ def stack_rows(frames: list[FrameRows]) -> FrameRows:
     agents = None
     if all(f.agents is not None for f in frames):
         agents = np.concatenate([f.agents for f in frames])
+    ego_plan = None
+    if any(f.ego_plan is not None for f in frames):
+        # Frames without a plan hold NaN: the collision term is zero there, as without one.
+        shape = next(f.ego_plan.shape[1:] for f in frames if f.ego_plan is not None)
+        ego_plan = np.concatenate([f.ego_plan if f.ego_plan is not None else np.full((len(f), *shape), np.nan)
+                                   for f in frames])
     # A frame without obstacles has no scene (and no rows to align with one).
     scenes = [f.scene for f in frames if f.scene is not None]
     if not scenes:
-        return FrameRows(history, None, pedestrian, agents)
+        return FrameRows(history, None, pedestrian, agents, ego_plan)
     # Candidate ids index each frame's own sequence list: shift them onto the concatenated one.
     sequences, shifted = [], []
     for sc in scenes:
@@ -63,4 +71,4 @@ def stack_rows(frames: list[FrameRows]) -> FrameRows:
     labels["lane_sequence_candidates"] = np.concatenate(shifted)
     features = {sub: {k: np.concatenate([sc.features[sub][k] for sc in scenes]) for k in cols}
                 for sub, cols in scenes[0].features.items()}
-    return FrameRows(history, FrameScene(features, labels, sequences), pedestrian, agents)
+    return FrameRows(history, FrameScene(features, labels, sequences), pedestrian, agents, ego_plan)

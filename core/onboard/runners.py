@@ -35,7 +35,7 @@ from core.raster.render import render_raster
 from core.raster.static_layer import StaticLayer
 from core.trajectory.config import GenerationConfig
 from core.trajectory.cost import CostWeights
-from core.trajectory.generate import generate
+from core.trajectory.generate import candidates_batch, posterior
 from core.trajectory.intentions import row_intentions
 from core.trajectory.state import states_from_history
 
@@ -52,6 +52,9 @@ def ort_session(graph: bytes, threads: int | None = None):  # noqa: ANN201 - onn
     if threads:
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
+    # A bundle holds several sessions, each with its own thread pool; pools that spin-wait after a run
+    # take the cores from the next model and from the numpy work between runs (bench/onboard.py).
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     return ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
 
 
@@ -152,11 +155,14 @@ class Generation:
     def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
         hist, scene = rows.history.columns, rows.scene
         states = states_from_history(hist, self.step_s, self.cfg)
-        out = np.zeros((len(states), HORIZON_STEPS, 2))
         exit_p, seq_p = priors.get("junction_exit"), priors.get("lane_sequence")
-        for i, state in enumerate(states):
-            row = {k: v[i] for k, v in scene.labels.items()}
-            intents = row_intentions(self.geom, state, row, scene.sequences, self.cfg,
-                                     None if exit_p is None else exit_p[i], None if seq_p is None else seq_p[i])
-            out[i] = generate(state, intents, self.weights, self.cfg).best[:HORIZON_STEPS]
+        intents = [row_intentions(self.geom, state, {k: v[i] for k, v in scene.labels.items()}, scene.sequences,
+                                  self.cfg, None if exit_p is None else exit_p[i], None if seq_p is None else seq_p[i])
+                   for i, state in enumerate(states)]
+        # The ego's plan enters the collision term, as in tuning and evaluation (core.pipeline.indirect).
+        plans = [None] * len(states) if rows.ego_plan is None else \
+            [plan if np.isfinite(plan[:, 0]).any() else None for plan in rows.ego_plan]
+        out = np.zeros((len(states), HORIZON_STEPS, 2))
+        for i, cands in enumerate(candidates_batch(states, intents, self.cfg, plans, full=False)):
+            out[i] = posterior(cands, self.weights, self.cfg.top_k).best[:HORIZON_STEPS]
         return out, None

@@ -85,13 +85,13 @@ def kinematics(xy: np.ndarray, step_s: float) -> Kinematics:
 def sub_costs(xy: np.ndarray, step_s: float, ego_plan: np.ndarray | None = None) -> np.ndarray:
     """(..., 3) sub-costs of trajectories `xy` (..., T + 1, 2): the current position, then one point per
     `step_s`. `ego_plan` (T + 1, 2) holds the ego's planned positions at the same times (NaN where the
-    plan does not reach)."""
+    plan does not reach), or (..., T + 1, 2) one per trajectory."""
     k = kinematics(xy, step_s)
     out = np.zeros((*xy.shape[:-2], 3))
     out[..., 0] = (k.tangential_mps2**2).sum(axis=-1)
     out[..., 1] = (k.normal_mps2**2).sum(axis=-1) / Z1_CENTRIPETAL
     if ego_plan is not None:
-        plan = ego_plan[: xy.shape[-2]][:: cost_stride(step_s)]
+        plan = ego_plan[..., : xy.shape[-2], :][..., :: cost_stride(step_s), :]
         d2 = np.sum((k.positions - plan) ** 2, axis=-1)
         out[..., 2] = np.nansum(np.exp(-d2[..., 1:]), axis=-1) / Z2_COLLISION
     return out

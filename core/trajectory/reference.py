@@ -35,7 +35,12 @@ class ReferencePath:
         return xy, np.interp(q, self.s, self.heading)
 
     def project(self, x: float, y: float) -> tuple[float, float, float]:
-        """(s, lateral offset left positive, path heading) of the point in the path's Frenet frame.
+        """(s, lateral offset left positive, path heading) of the point in the path's Frenet frame."""
+        s, lat, h = self.project_many(np.array([x], float), np.array([y], float))
+        return float(s[0]), float(lat[0]), float(h[0])
+
+    def project_many(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(s, lateral offset left positive, path heading) (M,) of M points in the path's Frenet frame.
 
         The nearest segment gives a first s; a few Newton steps then make the offset perpendicular to the
         interpolated heading `at` uses, so that ref(s) + l * normal(s) is the point again. On the
@@ -43,17 +48,19 @@ class ReferencePath:
         away from the obstacle wherever the path bends at a vertex."""
         a, b = self.points[:-1], self.points[1:]
         ab = b - a
-        p = np.array([x, y])
+        px, py = np.asarray(x, float)[:, None], np.asarray(y, float)[:, None]
         seg2 = np.einsum("ij,ij->i", ab, ab)
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / seg2, 0.0, 1.0)
-        q = a + t[:, None] * ab
-        i = int(np.argmin(np.hypot(p[0] - q[:, 0], p[1] - q[:, 1])))
-        s = float(self.s[i] + t[i] * np.sqrt(seg2[i]))
+        t = np.clip(((px - a[:, 0]) * ab[:, 0] + (py - a[:, 1]) * ab[:, 1]) / seg2, 0.0, 1.0)  # (M, S)
+        qx, qy = a[:, 0] + t * ab[:, 0], a[:, 1] + t * ab[:, 1]
+        i = np.argmin(np.hypot(px - qx, py - qy), axis=1)
+        m = np.arange(len(i))
+        s = self.s[i] + t[m, i] * np.sqrt(seg2[i])
+        px, py = px[:, 0], py[:, 0]
         for _ in range(3):
-            ref, h = self.at(np.array(s))
-            s = float(np.clip(s + np.dot(p - ref, [np.cos(h), np.sin(h)]), 0.0, self.s[-1]))
-        ref, h = self.at(np.array(s))
-        return s, float(np.dot(p - ref, [-np.sin(h), np.cos(h)])), float(h)
+            ref, h = self.at(s)
+            s = np.clip(s + ((px - ref[:, 0]) * np.cos(h) + (py - ref[:, 1]) * np.sin(h)), 0.0, self.s[-1])
+        ref, h = self.at(s)
+        return s, -(px - ref[:, 0]) * np.sin(h) + (py - ref[:, 1]) * np.cos(h), h
 
 
 def polyline_reference(points: np.ndarray, extension_m: float, route: tuple[int, ...] = ()) -> ReferencePath:

@@ -18,6 +18,8 @@ from core.maps.json_format import dump_lane_graph_json
 from core.models.constant_velocity import ConstantVelocityModel
 from core.models.kalman import KalmanModel
 from core.models.neural import onnx_export
+from core.models.neural.junction_exit import JunctionExitModel
+from core.models.neural.lane_sequence import LaneSequenceModel
 from core.models.neural.pedestrian import PedestrianModel
 from core.models.neural.trajectory import LSTMModel, SemanticLSTMUncertaintyModel
 from core.raster import RasterConfig, render_static_layer
@@ -28,7 +30,9 @@ from core.trajectory.cost import APOLLO_DEFAULT
 TINY = {"semantic_lstm_uncertainty": {"hidden": 16, "embed": 8, "raster_px": 64, "width_mult": 0.25, "map_dim": 8},
         "lstm": {"hidden": 16, "embed": 8},
         "pedestrian": {"hidden": 16, "embed": 8, "neighbour_hidden": 8, "heads": 2}}
-DEFAULT: dict[str, dict[str, Any]] = {"semantic_lstm_uncertainty": {}, "lstm": {}, "pedestrian": {}}
+# Every model a default job trains, at its default size (the latency benchmark's bundle).
+DEFAULT: dict[str, dict[str, Any]] = {"semantic_lstm_uncertainty": {}, "lstm": {}, "pedestrian": {},
+                                      "junction_exit": {}, "lane_sequence": {}}
 
 
 def _nudge(net: torch.nn.Module, seed: int) -> None:
@@ -41,13 +45,16 @@ def _nudge(net: torch.nn.Module, seed: int) -> None:
 def untrained_models(sizes: dict[str, dict[str, Any]]) -> dict[str, Any]:
     models: dict[str, Any] = {"kalman": KalmanModel(), "constant_velocity": ConstantVelocityModel()}
     for i, (name, cls) in enumerate((("semantic_lstm_uncertainty", SemanticLSTMUncertaintyModel),
-                                     ("lstm", LSTMModel), ("pedestrian", PedestrianModel))):
+                                     ("lstm", LSTMModel), ("pedestrian", PedestrianModel),
+                                     ("junction_exit", JunctionExitModel), ("lane_sequence", LaneSequenceModel))):
         if name not in sizes:
             continue
         model = cls.from_overrides({**sizes[name], "device": "cpu"})
         _nudge(model.net, i)
         model.params["history_steps"] = 20
-        if name == "pedestrian":
+        if name in ("junction_exit", "lane_sequence"):
+            model.params["signature"] = model.signature()
+        elif name == "pedestrian":
             model.params.update(neighbours=8, neighbour_history_steps=20)
             model.params["signature"] = model.signature()
         else:
