@@ -18,7 +18,7 @@ from core.models.base import PredictionModel, TrainingData
 from core.pipeline.config import JobConfig
 from core.trajectory.cost import APOLLO_DEFAULT, UNIFORM, CostWeights
 from core.trajectory.ego_plan import plan_positions
-from core.trajectory.generate import Intention, ObstacleState, candidates, posterior
+from core.trajectory.generate import Intention, ObstacleState, candidates_batch, posterior
 from core.trajectory.intentions import row_intentions
 from core.trajectory.state import states_from_history
 from core.tuning.dataset import Datum, TuningData, tuning_data
@@ -27,6 +27,7 @@ from core.tuning.siamese import fit_temperature, rank_first, selection_distance,
 Progress = Callable[[float, dict[str, Any]], None]
 VEHICLE = 0
 # Metric names of the indirect pipeline, one per θ: tuned, Apollo's defaults, uniform.
+GENERATION_BATCH = 64  # vehicles generated in one batch (candidates_batch): the memory of a few frames
 GENERATION_ROWS = {"tuned": "generation", "apollo": "generation_apollo", "uniform": "generation_uniform"}
 _SCENE_COLUMNS = ("lane_index", "scenario", "exit_slot_lanes", "lane_sequence_candidates")
 
@@ -181,12 +182,14 @@ def evaluate_generation(cfg: JobConfig, models: dict[str, PredictionModel], data
     plans = ego_plans(data, rows, logs, cfg)
     best = {name: np.zeros((len(rows), steps, 2)) for name in weights}
     top_k = cfg.generation.top_k
-    for k, (state, intentions) in enumerate(inputs):
-        cands = candidates(state, intentions, cfg.generation, plans[k])
-        for name, w in weights.items():
-            best[name][k] = posterior(cands, w, top_k).best[:steps]
-        if k % 500 == 0:
-            progress(k / max(len(rows), 1), {"generated": k})
+    for a in range(0, len(inputs), GENERATION_BATCH):
+        chunk = inputs[a: a + GENERATION_BATCH]
+        batch = candidates_batch([st for st, _ in chunk], [its for _, its in chunk], cfg.generation,
+                                 plans[a: a + GENERATION_BATCH], full=False)
+        for k, cands in enumerate(batch, start=a):
+            for name, w in weights.items():
+                best[name][k] = posterior(cands, w, top_k).best[:steps]
+        progress(a / max(len(rows), 1), {"generated": a})
     seconds = time.perf_counter() - t0
     hist = data.features["history"]
     behaviour = None if data.labels is None else data.labels.get("behaviour")
