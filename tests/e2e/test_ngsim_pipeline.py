@@ -186,14 +186,16 @@ def _check_trajectory_cost(manifest: dict, report: dict, cv3_count: int) -> None
 
 def _check_replay_equals_report(archive: Path, log_path: Path, report: dict, tmp_path: Path) -> None:
     """`fleetcast replay` runs the bundle on the onboard runtime over the held-out log, frame by frame,
-    and gets the report's figures: the same windows, the same counts, the same ADE/FDE (the LSTM and
-    generation within ONNX-against-torch rounding, the analytic models exactly)."""
+    and gets the report's figures: the same windows, the same counts, the same ADE/FDE (the learned
+    models and generation within ONNX-against-torch rounding, the analytic models exactly)."""
     out = tmp_path / "pred.mcap"
     done = subprocess.run([sys.executable, "-m", "api.cli.main", "replay", str(archive), str(log_path),
                            "--out", str(out), "--json"], capture_output=True, text=True, timeout=600, check=True)
     replayed = json.loads(done.stdout)
-    # History-only models, and generation with the bundle's map, θ and intention models (ONNX priors).
-    assert set(replayed["metrics"]) == {"constant_velocity", "kalman", "lstm", "generation"}
+    # History-only models, the semantic-map models on rasters drawn onboard from the bundle's static
+    # layer, and generation with the bundle's map, θ and intention models (ONNX priors).
+    assert set(replayed["metrics"]) == {"constant_velocity", "kalman", "lstm", "semantic_lstm",
+                                        "semantic_lstm_uncertainty", "generation"}
     for name, got in replayed["metrics"].items():
         want = {m["horizon_s"]: m for m in report["metrics"][name]["overall"]}
         for row in got["overall"]:
@@ -203,7 +205,8 @@ def _check_replay_equals_report(archive: Path, log_path: Path, report: dict, tmp
                 continue
             # The LSTM: ONNX against torch; generation: an ONNX prior can flip a near-tie between two
             # candidates where torch's did not, which moves a mean by a few millimetres.
-            tol = {"lstm": 1e-3, "generation": 1e-2}.get(name, 1e-9)
+            tol = {"lstm": 1e-3, "semantic_lstm": 1e-3, "semantic_lstm_uncertainty": 1e-3,
+                   "generation": 1e-2}.get(name, 1e-9)
             assert abs(row["ade_m"] - ref["ade_m"]) <= tol and abs(row["fde_m"] - ref["fde_m"]) <= tol, (name, row, ref)
     with open(out, "rb") as fh:
         topics = [channel.topic for _, channel, _ in make_reader(fh).iter_messages()]

@@ -40,11 +40,12 @@ def frames():
             if k and tr.timestamps_ns[k - 1] == t:
                 upto[tid] = Track(tid, tr.type, *(np.asarray(getattr(tr, f))[:k] for f in FIELDS))
         hist = current_history("rt", upto, HistoryConfig()).columns
-        last = {tid: Track(tid, tr.type, *(np.asarray(getattr(tr, f))[-1:] for f in FIELDS)) for tid, tr in upto.items()}
+        last = {tid: Track(tid, tr.type, *(np.asarray(getattr(tr, f))[-1:] for f in FIELDS))
+                for tid, tr in upto.items()}
         scene = frame_scene(last, geom, LabelConfig())
         states = states_from_history(hist, CFG.step_s, CFG)
-        intents = [row_intentions(geom, st, {k: v[i] for k, v in scene.labels.items()}, scene.sequences, CFG, None, None)
-                   for i, st in enumerate(states)]
+        intents = [row_intentions(geom, st, {k: v[i] for k, v in scene.labels.items()}, scene.sequences, CFG,
+                                  None, None) for i, st in enumerate(states)]
         plans = list(plan_positions(log, np.full(len(states), t), CFG.step_s, CFG.steps))
         plans[0] = None  # one obstacle without a plan in every frame
         out.append((states, intents, plans))
