@@ -62,11 +62,12 @@ def history_columns(track, t_s: np.ndarray, xy: np.ndarray, rows: np.ndarray,  #
     offsets = -np.arange(config.history_steps - 1, -1, -1) * config.step_s
     n = len(rows)
     query = t_s[rows, None] + offsets[None, :]
-    history, valid = sample_track(t_s, xy, query, config.max_gap_s)
     heading_all = np.asarray(track.heading, dtype=np.float64)
-    # Headings are resampled as unit vectors so that interpolation never crosses the ±π seam.
-    unit, _ = sample_track(t_s, np.stack([np.cos(heading_all), np.sin(heading_all)], axis=1), query, config.max_gap_s)
-    vel, _ = sample_track(t_s, np.stack([track.vx, track.vy], axis=1), query, config.max_gap_s)
+    # Headings are resampled as unit vectors so that interpolation never crosses the ±π seam. Position,
+    # heading and velocity in one call: the same numbers as three.
+    columns = np.column_stack([xy, np.cos(heading_all), np.sin(heading_all), track.vx, track.vy])
+    sampled, valid = sample_track(t_s, columns, query, config.max_gap_s)
+    history, unit, vel = sampled[..., 0:2], sampled[..., 2:4], sampled[..., 4:6]
     heading = heading_all[rows]
     rel_xy, rel_heading = to_obstacle_frame(history, np.arctan2(unit[..., 1], unit[..., 0]), xy[rows], heading, valid)
     return {

@@ -9,11 +9,12 @@ import numpy as np
 def sample_track(
     times_s: np.ndarray, xy: np.ndarray, query_s: np.ndarray, max_gap_s: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Linearly interpolate positions `xy` (T, 2) observed at `times_s` (T,) at `query_s` (any shape).
+    """Linearly interpolate positions `xy` (T, 2) observed at `times_s` (T,) at `query_s` (any shape);
+    any (T, D) columns sampled together come out as each column would alone.
 
     A query is valid only inside the observed span and where the two samples around it are at most
     `max_gap_s` apart: a track that vanished for a second has no position in between, it is not
-    bridged by a straight line. Returns (positions query.shape + (2,), valid query.shape).
+    bridged by a straight line. Returns (positions query.shape + (D,), valid query.shape).
     """
     q = np.asarray(query_s, dtype=np.float64)
     flat = q.reshape(-1)
@@ -30,4 +31,4 @@ def sample_track(
     w = np.clip(w, 0.0, 1.0)[:, None]
     out = xy[lo] * (1.0 - w) + xy[hi] * w
     out[~valid] = 0.0
-    return out.reshape(q.shape + (2,)), valid.reshape(q.shape)
+    return out.reshape(q.shape + (xy.shape[1],)), valid.reshape(q.shape)

@@ -80,7 +80,9 @@ class TrackBatch:
         return best
 
 
-def build_batch(tracks: Mapping[str, Track], config: LabelConfig) -> TrackBatch:
+def build_batch(tracks: Mapping[str, Track], config: LabelConfig, futures: bool = True) -> TrackBatch:
+    """Every sample of every track; with `futures=False` the future columns stay empty (all invalid):
+    the onboard scene reads none of them, and a frame's one-sample tracks have no future anyway."""
     ids = sorted(tracks)
     ordered = [tracks[i] for i in ids]
     counts = np.array([len(t) for t in ordered], dtype=np.int64)
@@ -101,13 +103,14 @@ def build_batch(tracks: Mapping[str, Track], config: LabelConfig) -> TrackBatch:
     for k, tr in enumerate(ordered):
         lo, hi = offsets[k], offsets[k + 1]
         t_s = (tr.timestamps_ns - tr.timestamps_ns[0]) / 1e9
-        query = t_s[:, None] + offsets_s[None, :]
-        xy, valid = sample_track(t_s, np.stack([tr.x, tr.y], axis=1), query, config.max_gap_s)
-        # Headings resample as unit vectors: interpolating angles would jump at +-pi.
-        uv, _ = sample_track(t_s, np.stack([np.cos(tr.heading), np.sin(tr.heading)], axis=1), query,
-                             config.max_gap_s)
-        fut_xy[lo:hi], fut_valid[lo:hi] = xy, valid
-        fut_h[lo:hi] = np.arctan2(uv[..., 1], uv[..., 0])
+        if futures:
+            query = t_s[:, None] + offsets_s[None, :]
+            # Headings resample as unit vectors: interpolating angles would jump at +-pi.
+            both, valid = sample_track(t_s, np.column_stack([tr.x, tr.y, np.cos(tr.heading), np.sin(tr.heading)]),
+                                       query, config.max_gap_s)
+            xy, uv = both[..., :2], both[..., 2:]
+            fut_xy[lo:hi], fut_valid[lo:hi] = xy, valid
+            fut_h[lo:hi] = np.arctan2(uv[..., 1], uv[..., 0])
         gaps = np.concatenate([[False], np.diff(t_s) > config.max_gap_s + 1e-6])
         segment[lo:hi] = next_segment + np.cumsum(gaps)
         next_segment = int(segment[hi - 1]) + 1 if hi > lo else next_segment

@@ -35,7 +35,7 @@ def frame_scene(tracks: Mapping[str, Track], geom: LaneGeometry, config: LabelCo
     """Rows in track-id order (as core.features.history.current_history), each at its track's last sample.
     Without an ego pose (or one further than pose_max_gap_s from the frame) every obstacle is NORMAL, as in
     the annotation of a log without one."""
-    batch = build_batch(tracks, config)
+    batch = build_batch(tracks, config, futures=False)
     last = batch.offsets[1:] - 1
     a = assign_lanes(batch, geom, config)
     cands = build_candidates(geom, a, batch.speed, config)

@@ -86,9 +86,11 @@ def agents_from_tracks(
             continue
         sl = slice(a, b)
         t_s = (ts[sl] - timestamp_ns).astype(np.float64) * 1e-9
-        xy, valid = sample_track(t_s, np.column_stack([track.x[sl], track.y[sl]]), offsets_s, max_gap_s)
         h = track.heading[sl]
-        unit, _ = sample_track(t_s, np.column_stack([np.cos(h), np.sin(h)]), offsets_s, max_gap_s)
+        # Positions and heading unit vectors in one call: the same numbers as two.
+        sampled, valid = sample_track(t_s, np.column_stack([track.x[sl], track.y[sl], np.cos(h), np.sin(h)]),
+                                      offsets_s, max_gap_s)
+        xy, unit = sampled[:, :2], sampled[:, 2:]
         heading = np.where(valid, np.arctan2(unit[:, 1], unit[:, 0]), 0.0)
         rows.append((track.track_id, xy, heading, valid, float(track.length[b - 1]), float(track.width[b - 1]),
                      type_code(track)))
