@@ -13,6 +13,7 @@ ego drives east on W_in_0 with a plan through the junction; 8 vehicles ahead of 
 nearest are caution, the cap), 32 on the other approaches, 10 pedestrians at the corners. Each
 repetition warms the buffers for 3 s and then times 10 frames (`predict(frame, ego, plan)`, buffers,
 features, scene, priority, rasters and models included), so the scene stays the same across reps.
+FLEETCAST_BENCH_FRAMES=1 also prints the slowest frames and the mean per repetition.
 """
 
 from __future__ import annotations
