@@ -5,7 +5,8 @@ from __future__ import annotations
 from fastapi import FastAPI
 
 from api.errors import install_error_handlers
-from api.routers import areas, bundles, health, jobs, logs, maps
+from api.metrics import RequestTimer
+from api.routers import areas, bundles, health, jobs, logs, maps, metrics
 
 DESCRIPTION = """Fleetcast turns drive logs of a geo-fenced area into evaluated, versioned trajectory-prediction
 model bundles. Authenticate with `Authorization: Bearer <API key>`. Every error answers with
@@ -15,7 +16,8 @@ model bundles. Authenticate with `Authorization: Bearer <API key>`. Every error 
 def create_app() -> FastAPI:
     app = FastAPI(title="Fleetcast API", version="1", description=DESCRIPTION)
     install_error_handlers(app)
-    for module in (health, areas, maps, logs, bundles):
+    app.add_middleware(RequestTimer)
+    for module in (health, metrics, areas, maps, logs, bundles):
         for name in ("router", "upload_router", "area_router", "keys_router"):
             if hasattr(module, name):
                 app.include_router(getattr(module, name))

@@ -23,6 +23,8 @@ class Settings(BaseSettings):
     result_backend: str = ""
 
     storage_backend: Literal["local", "s3"] = "local"
+    # One JSON object per line with the job, stage and log ids (storage/logging_setup.py), or plain text.
+    log_format: Literal["json", "text"] = "json"
     storage_dir: Path | None = None
     s3_endpoint_url: str | None = None
     s3_bucket: str = "fleetcast"

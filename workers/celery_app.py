@@ -4,9 +4,12 @@ timeout longer than the longest stage."""
 
 from __future__ import annotations
 
-from celery import Celery
+import inspect
+
+from celery import Celery, signals
 from kombu import Queue
 
+from storage.logging_setup import CONTEXT_FIELDS, configure_logging, set_context
 from storage.settings import Settings, get_settings
 
 QUEUES = ("cpu", "gpu")
@@ -50,6 +53,27 @@ def make_celery(settings: Settings) -> Celery:
 
 
 celery_app = make_celery(get_settings())
+
+
+@signals.setup_logging.connect
+def _configure_logging(loglevel: str | int | None = None, **_: object) -> None:
+    # Connected, this replaces Celery's own logging set-up: the worker logs as the API does.
+    configure_logging(get_settings().log_format, loglevel or "INFO")
+
+
+@signals.task_prerun.connect
+def _bind_log_context(task_id: str | None = None, task=None, args=None, kwargs=None, **_: object) -> None:  # noqa: ANN001
+    """Every record a task logs carries its job, stage and log ids, taken from its own arguments."""
+    try:
+        bound = inspect.signature(task.run).bind_partial(*(args or ()), **(kwargs or {})).arguments
+    except (TypeError, ValueError):
+        bound = {}
+    set_context(task_id=task_id, **{k: bound.get(k) for k in ("job_id", "stage", "log_id")})
+
+
+@signals.task_postrun.connect
+def _clear_log_context(**_: object) -> None:
+    set_context(**dict.fromkeys(CONTEXT_FIELDS))
 
 
 def declare_queues(app: Celery | None = None) -> None:

@@ -4,6 +4,7 @@ the outcome. Failures are recorded on the job with the stage's name and the reas
 from __future__ import annotations
 
 import logging
+import time
 
 from celery import Task
 from celery.exceptions import Ignore, SoftTimeLimitExceeded
@@ -62,6 +63,7 @@ def _decide(log_id: str, status: str, reason: str | None, stats: dict | None = N
 
 
 def _fail(job_id: str, stage: str, run: int, state: str, reason: str) -> None:
+    log.warning("stage %s: %s", state, reason)
     with session_scope() as s:
         repo.finish_stage(s, job_id, stage, state, run, reason=reason)
         if state == "failed":
@@ -97,6 +99,8 @@ def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
                                             "was lost each time (killed, out of memory?)")
     if gave_up is not None:
         raise Ignore()
+    started = time.monotonic()
+    log.info("stage started", extra={"attempt_run": run})
     try:
         ctx = load_context(job_id, stage, run, get_blob_store())
         output_key, counters = ALL_STAGE_FUNCTIONS[stage](ctx)
@@ -119,6 +123,7 @@ def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
         finished = repo.finish_stage(s, job_id, stage, "succeeded", run, output_key=output_key, counters=counters)
         if finished and last:
             repo.set_job_state(s, job_id, "succeeded", only_from=("running",), run=run)
+    log.info("stage succeeded in %.1f s", time.monotonic() - started)
     if not finished:
         raise Ignore()  # cancelled or superseded meanwhile: the chain stops here
 
@@ -198,5 +203,6 @@ def finish_stage_parts(results: list[str], job_id: str, stage: str, run: int, la
         finished = repo.finish_stage(s, job_id, stage, "succeeded", run, counters=counters, output_key="features/")
         if finished and last:
             repo.set_job_state(s, job_id, "succeeded", only_from=("running",), run=run)
+    log.info("stage succeeded: all %d parts done", len(results))
     if not finished:
         raise Ignore()

@@ -103,7 +103,11 @@ def serve(
         signal.signal(signal.SIGTERM, stop)
         signal.signal(signal.SIGINT, stop)
     try:
-        uvicorn.run("api.app:app", host=host, port=port, log_level="warning")
+        from storage.logging_setup import configure_logging
+
+        configure_logging(settings.log_format)
+        # log_config=None keeps the handler above: uvicorn's own loggers propagate to it.
+        uvicorn.run("api.app:app", host=host, port=port, log_level="warning", log_config=None)
     finally:
         if proc is not None:
             _stop_worker(proc)

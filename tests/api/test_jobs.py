@@ -169,3 +169,17 @@ def test_cancel_stops_a_job(app_client, keys, alpha_logs):
     assert job["state"] == "succeeded" and job["bundle_id"]
     done = app_client.post(f"/v1/jobs/{job_id}/retry", headers=auth(keys["uploader"]))
     assert done.status_code == 409
+
+
+def test_worker_logs_are_json_lines_carrying_the_job_and_stage(app_client, keys, alpha_logs, test_home):
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]])
+    job = wait_job(app_client, keys["uploader"], r.json()["id"])
+    assert job["state"] == "succeeded", job
+    records = []
+    for line in (test_home / "api-worker.log").read_text(errors="replace").splitlines():
+        if line.startswith("{"):
+            records.append(json.loads(line))  # every structured line parses
+    mine = [rec for rec in records if rec.get("job_id") == job["id"]]
+    succeeded = {rec["stage"] for rec in mine if rec["message"].startswith("stage succeeded")}
+    assert succeeded == {s["name"] for s in job["stages"]}
+    assert all(rec["level"] in ("INFO", "WARNING", "ERROR") and rec["task_id"] and rec["timestamp"] for rec in mine)
