@@ -7,6 +7,7 @@ from fastapi import FastAPI
 from api.errors import install_error_handlers
 from api.metrics import RequestTimer
 from api.routers import areas, bundles, health, jobs, logs, maps, metrics
+from api.security_headers import SecurityHeaders
 
 DESCRIPTION = """Fleetcast turns drive logs of a geo-fenced area into evaluated, versioned trajectory-prediction
 model bundles. Authenticate with `Authorization: Bearer <API key>`. Every error answers with
@@ -16,6 +17,7 @@ model bundles. Authenticate with `Authorization: Bearer <API key>`. Every error 
 def create_app() -> FastAPI:
     app = FastAPI(title="Fleetcast API", version="1", description=DESCRIPTION)
     install_error_handlers(app)
+    app.add_middleware(SecurityHeaders)
     app.add_middleware(RequestTimer)
     for module in (health, metrics, areas, maps, logs, bundles):
         for name in ("router", "upload_router", "area_router", "keys_router"):

@@ -7,9 +7,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Annotated
 
-from fastapi import Depends, Header
+from fastapi import Depends, Header, Request
 from sqlalchemy.orm import Session
 
+from api.auth_limits import LIMITER
 from api.errors import ApiError, not_found
 from storage import repositories as repo
 from storage.db import session_scope
@@ -44,7 +45,9 @@ class Principal:
 
 
 def get_principal(
+    request: Request,
     session: SessionDep,
+    settings: SettingsDep,
     authorization: Annotated[str | None, Header()] = None,
     x_api_key: Annotated[str | None, Header()] = None,
 ) -> Principal:
@@ -53,8 +56,14 @@ def get_principal(
         token = authorization[7:].strip()
     if not token:
         raise ApiError(401, "unauthorized", "missing API key: send 'Authorization: Bearer <key>'")
+    address = request.client.host if request.client else "unknown"
+    wait = LIMITER.retry_after(address, settings.auth_failures_per_minute)
+    if wait is not None:
+        raise ApiError(429, "too_many_failed_logins", f"too many invalid API keys from {address}; retry in {wait} s",
+                       headers={"Retry-After": str(wait)})
     row = authenticate(session, token)
     if row is None:
+        LIMITER.failed(address)
         raise ApiError(401, "unauthorized", "invalid or revoked API key")
     return Principal(row.id, row.role, tuple(row.areas))
 

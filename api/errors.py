@@ -17,8 +17,10 @@ log = logging.getLogger("fleetcast.api")
 
 
 class ApiError(Exception):
-    def __init__(self, status: int, error: str, message: str, **where: Any) -> None:
+    def __init__(self, status: int, error: str, message: str, headers: dict[str, str] | None = None,
+                 **where: Any) -> None:
         self.status, self.error, self.message, self.where = status, error, message, where
+        self.headers = headers
         super().__init__(message)
 
 
@@ -38,7 +40,8 @@ def _body(error: str, message: str, where: dict[str, Any] | None = None) -> dict
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_req: Request, exc: ApiError) -> JSONResponse:
-        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else {}
+        headers.update(exc.headers or {})
         return JSONResponse(_body(exc.error, exc.message, exc.where), status_code=exc.status, headers=headers)
 
     @app.exception_handler(FleetcastError)

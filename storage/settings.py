@@ -33,6 +33,9 @@ class Settings(BaseSettings):
     s3_secret_access_key: str | None = None
 
     max_upload_bytes: int = 4 * 1024**3
+    # Invalid API keys one client address may send per minute before its keyed requests get 429
+    # (api/auth_limits.py); 0 turns the limit off.
+    auth_failures_per_minute: int = 20
     upload_chunk_bytes: int = 1024 * 1024
     # Queue the `train` stage goes to; `gpu` once GPU workers run (docker-compose profile `gpu`).
     train_queue: Literal["cpu", "gpu"] = "cpu"

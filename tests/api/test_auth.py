@@ -60,3 +60,34 @@ def test_health(app_client):
     ready = app_client.get("/readyz")
     assert ready.status_code == 200, ready.text
     assert ready.json()["checks"] == {"database": "ok", "broker": "ok", "storage": "ok"}
+
+
+def test_security_headers_and_no_cors(app_client, keys, areas):
+    r = app_client.get("/v1/areas", headers={**auth(keys["admin"]), "Origin": "https://evil.example"})
+    assert r.status_code == 200
+    assert r.headers["x-content-type-options"] == "nosniff" and r.headers["x-frame-options"] == "DENY"
+    assert r.headers["content-security-policy"] == "default-src 'none'; frame-ancestors 'none'"
+    assert "access-control-allow-origin" not in r.headers
+    pre = app_client.options("/v1/areas", headers={"Origin": "https://evil.example",
+                                                   "Access-Control-Request-Method": "GET"})
+    assert "access-control-allow-origin" not in pre.headers
+    assert app_client.get("/healthz").headers["referrer-policy"] == "no-referrer"  # errors and health too
+
+
+def test_failed_keys_are_rate_limited_per_address(app_client, keys, areas):
+    from fastapi.testclient import TestClient
+
+    from storage.settings import get_settings
+
+    limit = get_settings().auth_failures_per_minute
+    # A client of its own address, so that other tests' addresses keep their budget.
+    with TestClient(app_client.app, client=("203.0.113.7", 40000)) as attacker:
+        for _ in range(limit):
+            assert attacker.get("/v1/areas", headers=auth("fck_nothere_guess")).status_code == 401
+        blocked = attacker.get("/v1/areas", headers=auth("fck_nothere_guess"))
+        assert blocked.status_code == 429 and int(blocked.headers["retry-after"]) >= 1
+        assert "too many invalid API keys" in blocked.json()["message"]
+        # While blocked, even a valid key from that address waits: guesses must not be told apart.
+        assert attacker.get("/v1/areas", headers=auth(keys["admin"])).status_code == 429
+    # Other addresses are not affected.
+    assert app_client.get("/v1/areas", headers=auth(keys["admin"])).status_code == 200
