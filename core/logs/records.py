@@ -22,8 +22,8 @@ from mcap.exceptions import (
     RecordLengthLimitExceeded,
     UnsupportedCompressionError,
 )
-from mcap.records import Channel, DataEnd, Footer, McapRecord, Message, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.records import Channel, Chunk, DataEnd, Footer, McapRecord, Message, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from core.errors import LogRejected
 from core.logs.validate import LogLimits
@@ -47,10 +47,22 @@ def records(stream: IO[bytes], file: str, limits: LogLimits) -> Iterator[McapRec
             f"not an MCAP file: it starts with {head[:8]!r}, not the MCAP magic {MCAP_MAGIC!r}", file=file
         )
     stream.seek(0)
-    records = StreamReader(stream, validate_crcs=True, record_size_limit=limits.max_record_bytes).records
+    # Chunks come out whole and are opened here, within the limits (_open_chunk): the library would
+    # decompress a chunk to whatever size it claims, or to any size at all for lz4.
+    records = StreamReader(stream, validate_crcs=True, record_size_limit=limits.max_record_bytes,
+                           emit_chunks=True).records
+    inner: list[McapRecord] = []
     while True:
+        if inner:
+            yield inner.pop()
+            continue
         try:
             record = next(records)
+            if isinstance(record, Chunk):
+                inner = _open_chunk(record, file, stream.tell(), limits)[::-1]
+                continue
+        except LogRejected:
+            raise
         except StopIteration:
             return
         except EndOfFile as exc:
@@ -85,6 +97,35 @@ def records(stream: IO[bytes], file: str, limits: LogLimits) -> Iterator[McapRec
                 f"MCAP file is {problem} ({type(exc).__name__}: {exc})", file=file, offset=offset
             ) from exc
         yield record
+
+
+def _open_chunk(chunk: Chunk, file: str, offset: int, limits: LogLimits) -> list[McapRecord]:
+    """A chunk's records, decompressed to at most max_record_bytes and to no more than the chunk says
+    it holds: a compression bomb stops at the limit instead of filling the memory."""
+    size = chunk.uncompressed_size
+    if size > limits.max_record_bytes:
+        raise LogRejected(f"MCAP chunk claims {size} bytes uncompressed, over max_record_bytes="
+                          f"{limits.max_record_bytes}", file=file, offset=offset)
+    if chunk.compression == "zstd":
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as reader:
+            data = reader.read(size + 1)
+    elif chunk.compression == "lz4":
+        try:
+            import lz4.frame
+        except ImportError:
+            raise UnsupportedCompressionError("lz4") from None
+        data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise UnsupportedCompressionError(chunk.compression)
+    if len(data) != size:
+        raise LogRejected(f"MCAP chunk is corrupt: it decompresses to {'more' if len(data) > size else len(data)} "
+                          f"bytes, not the {size} it claims", file=file, offset=offset)
+    plain = Chunk(compression="", data=data, message_end_time=chunk.message_end_time,
+                  message_start_time=chunk.message_start_time, uncompressed_crc=chunk.uncompressed_crc,
+                  uncompressed_size=size)
+    return breakup_chunk(plain, validate_crc=True)
 
 
 def check_end(stream: IO[bytes], file: str, footer: Footer | None, data_end: bool) -> None:

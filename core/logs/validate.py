@@ -78,9 +78,22 @@ def _check_finite(obj: object, names: tuple[str, ...], prefix: str) -> None:
             raise ContractError(f"{name} is {value}; numbers must be finite", f"{prefix}{name}")
 
 
+MAX_TRACK_ID_CHARS = 256
+
+
+def valid_track_id(track_id: str) -> bool:
+    """Non-empty, at most MAX_TRACK_ID_CHARS, and printable: any script or emoji, but no control or
+    format characters (NUL, newlines, bidirectional overrides), which would corrupt every listing,
+    log line and file that shows the id."""
+    return 0 < len(track_id) <= MAX_TRACK_ID_CHARS and track_id.isprintable()
+
+
 def check_obstacle(obstacle: Obstacle, prefix: str) -> None:
     if not obstacle.track_id:
         raise ContractError("track_id is empty", f"{prefix}track_id")
+    if not valid_track_id(obstacle.track_id):
+        raise ContractError(f"track_id {obstacle.track_id[:64]!r} must be at most {MAX_TRACK_ID_CHARS} printable "
+                            "characters (no control or format characters)", f"{prefix}track_id")
     if obstacle.type not in _OBSTACLE_TYPES:
         raise ContractError(
             f"obstacle type {obstacle.type!r} is not one of {sorted(_OBSTACLE_TYPES)}", f"{prefix}type"

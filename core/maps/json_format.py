@@ -84,6 +84,8 @@ def _load_json(data: bytes) -> dict[str, Any]:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MapImportError(f"map is not valid JSON: {exc.msg}", line=exc.lineno, column=exc.colno) from exc
+    except RecursionError:
+        raise MapImportError("map JSON is nested too deeply to be a map") from None
     if not isinstance(doc, dict):
         raise MapImportError("map JSON must be an object at the top level", found=type(doc).__name__)
     return doc

@@ -105,7 +105,8 @@ def _body(method: str, path: str, log_bytes: bytes) -> dict:
     if path.endswith("/logs") and method == "POST":
         return {"content": log_bytes}
     if path.endswith("/jobs") and method == "POST":
-        return {"json": {}}
+        # Refused on its merits (422) once authorised: an empty body would start a full default job.
+        return {"json": {"models": ["no-such-model"]}}
     if path.endswith(("/promote", "/rollback")):
         return {"json": {"reason": "auth matrix"}}
     return {}

@@ -19,6 +19,9 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", app)
 @settings(max_examples=EXAMPLES_PER_OPERATION, deadline=None, derandomize=True,
           suppress_health_check=list(HealthCheck))
 def test_no_operation_answers_with_a_server_error(case, app_client, keys, areas):
+    # The key is the admin's, whatever the generator drew for the auth headers the operations declare:
+    # random keys would be failed logins, which the API rate-limits per address.
+    case.headers = {k: v for k, v in (case.headers or {}).items() if k.lower() not in ("authorization", "x-api-key")}
     response = case.call(headers=auth(keys["admin"]))
     assert response.status_code < 500, (case.method, case.formatted_path, case.path_parameters, case.query,
                                         response.status_code, response.text[:300])

@@ -37,6 +37,7 @@ from core.logs.columnar.store import (
     poses,
 )
 from core.logs.contract import EgoPose, PerceptionFrame, PlannedTrajectory
+from core.logs.validate import valid_track_id
 
 _NUMBER_TYPES = frozenset({int, float})
 _POLYGON_TYPES = frozenset({type(None), list})
@@ -127,8 +128,8 @@ class JsonFrames:
         stamps = timestamps(self._stamps)
         starts = starts_of(self._counts)
         track_ids, n = self._track_ids, len(self._track_ids)
-        if n and (set(map(type, track_ids)) != {str} or not all(track_ids)):
-            raise Undecided("a track_id is not a non-empty string")
+        if n and (set(map(type, track_ids)) != {str} or not all(map(valid_track_id, track_ids))):
+            raise Undecided("a track_id is not a non-empty printable string")
         try:
             codes = np.fromiter(map(_TYPE_CODE_BY_NAME.__getitem__, self._types), dtype=np.int8, count=n)
         except (KeyError, TypeError) as exc:

@@ -55,6 +55,7 @@ from core.logs.schemas import (
     MessageKind,
     message_class,
 )
+from core.logs.validate import valid_track_id
 
 _PB_TYPE_PREFIX = "OBSTACLE_TYPE_"
 _POSE_NUMBERS = ("x", "y", "heading", "vx", "vy")
@@ -232,8 +233,8 @@ class ProtobufFrames(ProtobufChannel):
             counts, track_ids, numbers, values, polygons = self._from_rows(frames)
         else:
             track_ids, numbers, values, polygons = self._from_columns(frames, counts)
-        if not all(track_ids):
-            raise Undecided("a track_id is empty")
+        if not all(map(valid_track_id, track_ids)):
+            raise Undecided("a track_id is empty or not printable")
         starts = starts_of(counts)
         if not unique_per_group(track_ids, starts):
             raise Undecided("a track_id repeats within a frame")
