@@ -88,6 +88,16 @@ def _zeros_zstd(n: int, content_size: bool) -> bytes:
     return out.getvalue()
 
 
+def _zeros_lz4(n: int) -> bytes:
+    """n zero bytes as an lz4 frame, compressed in pieces: about 1/250 of n."""
+    import lz4.frame
+
+    compressor = lz4.frame.LZ4FrameCompressor()
+    parts, block = [compressor.begin()], bytes(MiB)
+    parts += [compressor.compress(block) for _ in range(n // MiB)]
+    return b"".join([*parts, compressor.flush()])
+
+
 def _nested_json(depth: int) -> bytes:
     return b'{"timestamp_ns": 1, "obstacles": ' + b"[" * depth + b"]" * depth + b"}"
 
@@ -132,6 +142,8 @@ def corpus() -> list[tuple[str, str, Callable[[], bytes], str]]:
          lambda: _chunk(b"", "zstd", _zeros_zstd(1 << 30, False), 4096), "decompresses to more"),
         ("zstd-bomb-header-says-1gib.mcap", "log",
          lambda: _chunk(b"", "zstd", _zeros_zstd(1 << 30, True), 4096), "decompresses to more"),
+        ("lz4-bomb-lies-about-its-size.mcap", "log", lambda: _chunk(b"", "lz4", _zeros_lz4(512 * MiB), 4096),
+         "decompresses to more"),
         ("deeply-nested-json.mcap", "log",
          lambda: _mcap(_schema_and_channel() + _message(0, _nested_json(200_000))), "not valid JSON"),
         ("json-message-20mb.mcap", "log",
