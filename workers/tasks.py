@@ -100,7 +100,7 @@ def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
     if gave_up is not None:
         raise Ignore()
     started = time.monotonic()
-    log.info("stage started", extra={"attempt_run": run})
+    log.info("stage started", extra={"run": run})
     try:
         ctx = load_context(job_id, stage, run, get_blob_store())
         output_key, counters = ALL_STAGE_FUNCTIONS[stage](ctx)

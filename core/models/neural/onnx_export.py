@@ -62,10 +62,7 @@ def export_trajectory(model: Any) -> bytes:
 
 
 def run_onnx(graph: bytes, inputs: dict[str, np.ndarray]) -> list[np.ndarray]:
-    """Run an exported graph with onnxruntime on the CPU (what the parity tests and the vehicle use)."""
-    import onnxruntime as ort
+    """Run an exported graph with onnxruntime on the CPU, in a session made as the vehicle makes it."""
+    from core.onboard.runners import ort_session
 
-    options = ort.SessionOptions()
-    options.log_severity_level = 3
-    session = ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
-    return session.run(None, inputs)
+    return ort_session(graph).run(None, inputs)

@@ -23,7 +23,7 @@ from core.onboard.dispatch import DispatchConfig
 from core.onboard.predictor import HORIZON_STEPS, Predictor
 from core.onboard.replay import Localization
 from core.pipeline.config import job_config
-from core.raster import RasterConfig
+from core.raster import RasterConfig, render_static_layer
 from core.raster.source import SceneRasterSource
 from core.raster.static_layer import StaticLayer
 from core.sim import demo_map, simulate
@@ -42,7 +42,7 @@ def setup(tmp_path_factory):
     return path, models, log
 
 
-def _offline(log, models):
+def _offline(log):
     tracks = tracks_from_log(log)
     hist = extract_history("rt", tracks, HistoryConfig())
     ped = extract_pedestrian_neighbourhood("rt", tracks)
@@ -50,14 +50,14 @@ def _offline(log, models):
     labels = annotate_labels("rt", log, graph, MapIndex(graph))
     priority = {(str(o), int(t)): int(p) for o, t, p in
                 zip(labels.obstacle_ids, labels.timestamps_ns, labels.columns["priority"], strict=True)}
-    layer = StaticLayer.from_bytes(__import__("core.raster", fromlist=["x"]).render_static_layer(
-        graph, RasterConfig()).to_bytes())
+    # Through its bytes, as the bundle ships the layer and the vehicle decodes it.
+    layer = StaticLayer.from_bytes(render_static_layer(graph, RasterConfig()).to_bytes())
     return hist, ped, priority, SceneRasterSource(layer, RasterConfig(), [tracks])
 
 
 def test_each_obstacle_gets_its_roles_model_and_the_offline_models_output(setup):
     path, models, log = setup
-    hist, ped, priority, rasters = _offline(log, models)
+    hist, ped, priority, rasters = _offline(log)
     predictor = Predictor.from_bundle(path)
     localization = Localization(log)
     roles_seen: dict[str, set] = {}
