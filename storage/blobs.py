@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO, Protocol
 
 from core.errors import FleetcastError
+from storage.temp_files import owned_tempfile, remove_orphans
 
 
 class StorageError(FleetcastError):
@@ -37,21 +37,6 @@ def _check_key(key: str) -> str:
     return key
 
 
-def remove_stale_files(directory: Path, older_than_s: float) -> int:
-    import time
-
-    cutoff = time.time() - older_than_s
-    removed = 0
-    for p in directory.iterdir():
-        try:
-            if p.is_file() and p.stat().st_mtime < cutoff:
-                p.unlink()
-                removed += 1
-        except FileNotFoundError:
-            continue  # its writer finished or cleaned it up meanwhile
-    return removed
-
-
 class BlobStore(Protocol):
     def exists(self, key: str) -> bool: ...
     def size(self, key: str) -> int: ...
@@ -64,6 +49,7 @@ class BlobStore(Protocol):
     def open_read(self, key: str) -> BinaryIO: ...
     def local_copy(self, key: str) -> Iterator[Path]: ...
     def writer(self, key: str) -> Iterator[BinaryIO]: ...
+    def clean_temporaries(self, older_than_s: float = 3600.0) -> int: ...
 
 
 class LocalBlobStore:
@@ -87,7 +73,7 @@ class LocalBlobStore:
     @contextmanager
     def writer(self, key: str) -> Iterator[BinaryIO]:
         target = self._path(key)
-        fd, tmp_name = tempfile.mkstemp(dir=self.tmp, prefix="w-")
+        fd, tmp_name = owned_tempfile(self.tmp, "w-")
         try:
             with os.fdopen(fd, "wb") as fh:
                 yield fh
@@ -144,9 +130,9 @@ class LocalBlobStore:
             raise StorageError("storage directory is not writable", path=str(self.root))
 
     def clean_temporaries(self, older_than_s: float = 3600.0) -> int:
-        """Remove leftovers of writers that died mid-write; returns how many were removed. Only files
-        older than `older_than_s`: another process sharing this directory may be writing right now."""
-        return remove_stale_files(self.tmp, older_than_s)
+        """Remove leftovers of writers that died mid-write; returns how many were removed. A live
+        writer's file stays: its owner is named in it (storage/temp_files.py)."""
+        return remove_orphans(self.tmp, ("w-",), older_than_s)
 
 
 class S3BlobStore:
@@ -182,7 +168,7 @@ class S3BlobStore:
     def writer(self, key: str) -> Iterator[BinaryIO]:
         # S3 publishes an object only when its upload completes, so spooling then uploading is atomic.
         _check_key(key)
-        fd, tmp_name = tempfile.mkstemp(dir=self.spool_dir, prefix="s3w-")
+        fd, tmp_name = owned_tempfile(self.spool_dir, "s3w-")
         try:
             with os.fdopen(fd, "wb") as fh:
                 yield fh
@@ -221,7 +207,7 @@ class S3BlobStore:
     def local_copy(self, key: str) -> Iterator[Path]:
         from botocore.exceptions import BotoCoreError, ClientError
 
-        fd, tmp_name = tempfile.mkstemp(dir=self.spool_dir, prefix="s3r-")
+        fd, tmp_name = owned_tempfile(self.spool_dir, "s3r-")
         os.close(fd)
         try:
             try:
@@ -240,6 +226,10 @@ class S3BlobStore:
         for page in self.client.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=prefix):
             keys.extend(obj["Key"] for obj in page.get("Contents", []))
         return sorted(keys)
+
+    def clean_temporaries(self, older_than_s: float = 3600.0) -> int:
+        """Remove the spool files of uploads and downloads whose process died."""
+        return remove_orphans(self.spool_dir, ("s3w-", "s3r-"), older_than_s)
 
     def ping(self) -> None:
         from botocore.exceptions import BotoCoreError, ClientError

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy import func, select, update
@@ -266,6 +267,54 @@ def latest_bundle(session: Session, area_id: str) -> Bundle | None:
 def next_bundle_version(session: Session, area_id: str) -> int:
     current = session.scalar(select(func.max(Bundle.version)).where(Bundle.area_id == area_id))
     return (current or 0) + 1
+
+
+def touch_stage(session: Session, job_id: str, name: str) -> bool:
+    """The heartbeat of a running stage, written by its worker while the stage body works."""
+    res = session.execute(update(JobStage).where(JobStage.job_id == job_id, JobStage.name == name,
+                                                 JobStage.state == "running").values(heartbeat_at=utcnow()))
+    return res.rowcount == 1
+
+
+def stale_stages(session: Session, cutoff: datetime) -> list[JobStage]:
+    """Running stages whose heartbeat (or start, before the first beat) is older than `cutoff`."""
+    last = func.coalesce(JobStage.heartbeat_at, JobStage.started_at)
+    return list(session.scalars(select(JobStage).where(JobStage.state == "running", last < cutoff)))
+
+
+def fail_stale_stage(session: Session, stage_id: str, cutoff: datetime, reason: str) -> bool:
+    """Fail the stage and its job, but only if its heartbeat is still stale: a worker that beat since
+    the query keeps its stage. Several reapers may race; one wins, the others change nothing."""
+    last = func.coalesce(JobStage.heartbeat_at, JobStage.started_at)
+    st = session.get(JobStage, stage_id)
+    res = session.execute(update(JobStage).where(JobStage.id == stage_id, JobStage.state == "running", last < cutoff)
+                          .values(state="failed", reason=reason, finished_at=utcnow()))
+    if res.rowcount != 1:
+        return False
+    set_job_state(session, st.job_id, "failed", reason=f"stage {st.name} failed: {reason}",
+                  only_from=("queued", "running"))
+    return True
+
+
+def _stalled(cutoff: datetime):  # noqa: ANN202 - a SQL condition on Job
+    running = select(JobStage.id).where(JobStage.job_id == Job.id, JobStage.state == "running").exists()
+    last_finish = (select(func.max(JobStage.finished_at)).where(JobStage.job_id == Job.id)
+                   .correlate(Job).scalar_subquery())
+    last = func.coalesce(last_finish, Job.started_at, Job.created_at)
+    return Job.state.in_(("queued", "running")) & ~running & (last < cutoff)
+
+
+def stalled_jobs(session: Session, cutoff: datetime) -> list[Job]:
+    """Queued or running jobs with no running stage whose last event (creation, start, or a stage
+    finishing) is older than `cutoff`: nothing is working on them and nothing has for that long."""
+    return list(session.scalars(select(Job).where(_stalled(cutoff))))
+
+
+def fail_stalled_job(session: Session, job_id: str, cutoff: datetime, reason: str) -> bool:
+    """Fail the job only if it is still stalled: a stage claimed since the query keeps it alive."""
+    res = session.execute(update(Job).where(Job.id == job_id, _stalled(cutoff))
+                          .values(state="failed", reason=reason, finished_at=utcnow()))
+    return res.rowcount == 1
 
 
 def fail_interrupted_jobs(session: Session, reason: str) -> int:

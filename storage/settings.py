@@ -46,6 +46,15 @@ class Settings(BaseSettings):
     broker_visibility_timeout_s: int = 4 * 3600
     # A stage whose worker keeps dying (out of memory, killed) is given up after this many attempts.
     stage_max_attempts: int = 3
+    # A running stage's worker touches its heartbeat this often; the reaper (workers/reaper.py) fails a
+    # stage whose heartbeat is older than the timeout (its worker died, or lost the database), and a
+    # running job that waited longer than the pickup timeout for its next stage to start (its message
+    # was lost, say by a broker restart without persistence). The pickup timeout must exceed the
+    # longest wait behind other jobs' stages in the queue.
+    stage_heartbeat_interval_s: float = 15.0
+    stage_heartbeat_timeout_s: float = 300.0
+    stage_pickup_timeout_s: float = 6 * 3600.0
+    reaper_interval_s: float = 30.0  # 0 turns the reaper off in this process
 
     bootstrap_admin_key_file: Path | None = None
 

@@ -17,6 +17,7 @@ from storage.blobs import StorageError, get_blob_store
 from storage.db import session_scope
 from storage.settings import get_settings
 from workers.celery_app import celery_app
+from workers.heartbeat import heartbeat
 from workers.model_stages import STAGE_FUNCTIONS as MODEL_STAGE_FUNCTIONS
 from workers.package import stage_package
 from workers.progress import JobCancelled
@@ -103,7 +104,8 @@ def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
     log.info("stage started", extra={"run": run})
     try:
         ctx = load_context(job_id, stage, run, get_blob_store())
-        output_key, counters = ALL_STAGE_FUNCTIONS[stage](ctx)
+        with heartbeat(job_id, stage, get_settings().stage_heartbeat_interval_s):
+            output_key, counters = ALL_STAGE_FUNCTIONS[stage](ctx)
     except JobCancelled:
         _fail(job_id, stage, run, "cancelled", "job was cancelled")
         raise Ignore() from None
@@ -155,7 +157,8 @@ def run_stage_part(job_id: str, stage: str, run: int, log_id: str) -> str:
         return "failed"
     try:
         ctx = load_context(job_id, stage, run, get_blob_store())
-        samples, reused = run_log_part(ctx, stage, log_id)
+        with heartbeat(job_id, stage, get_settings().stage_heartbeat_interval_s):
+            samples, reused = run_log_part(ctx, stage, log_id)
     except JobCancelled:
         return "skipped"
     except SoftTimeLimitExceeded:

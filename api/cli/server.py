@@ -21,7 +21,6 @@ def prepare_service(migrate: bool = True, owns_workers: bool = False) -> str | N
     """Start-up: migrate, clean partial uploads, and create the first admin key once. With
     `owns_workers` (the embedded service, whose worker is the only one), stages left running by a
     previous stop are failed with a reason so that they can be retried. Returns a new admin key."""
-    from api.services.uploads import clean_spool
     from storage.db import session_scope
     from storage.keys import create_key, list_keys
     from storage.migrate import upgrade_to_head
@@ -30,14 +29,11 @@ def prepare_service(migrate: bool = True, owns_workers: bool = False) -> str | N
     settings.home_dir.mkdir(parents=True, exist_ok=True)
     if migrate:
         upgrade_to_head(settings.database_url)
-    clean_spool(settings.home_dir)
     from workers.celery_app import declare_queues
+    from workers.reaper import clean_temporaries
 
+    clean_temporaries(settings)
     declare_queues()
-    if settings.storage_backend == "local":
-        from storage.blobs import get_blob_store
-
-        get_blob_store().clean_temporaries()
     if owns_workers:
         from storage.repositories import fail_interrupted_jobs
 
@@ -102,6 +98,9 @@ def serve(
 
         signal.signal(signal.SIGTERM, stop)
         signal.signal(signal.SIGINT, stop)
+    from workers.reaper import ReaperThread
+
+    reaper = ReaperThread(settings).start()
     try:
         from storage.logging_setup import configure_logging
 
@@ -109,6 +108,7 @@ def serve(
         # log_config=None keeps the handler above: uvicorn's own loggers propagate to it.
         uvicorn.run("api.app:app", host=host, port=port, log_level="warning", log_config=None)
     finally:
+        reaper.stop()
         if proc is not None:
             _stop_worker(proc)
 

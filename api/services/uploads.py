@@ -5,31 +5,18 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from collections.abc import AsyncIterator
 from pathlib import Path
 
 from fastapi.concurrency import run_in_threadpool
 
 from api.errors import ApiError
-from storage.blobs import remove_stale_files
-
-
-def spool_dir(home: Path) -> Path:
-    path = home / "spool" / "uploads"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def clean_spool(home: Path, older_than_s: float = 3600.0) -> int:
-    """Remove partial uploads left by a process that died mid-upload (run at start-up). Only old ones:
-    another API process sharing this home may be receiving an upload right now."""
-    return remove_stale_files(spool_dir(home), older_than_s)
+from storage.temp_files import owned_tempfile, upload_spool_dir
 
 
 async def spool_upload(stream: AsyncIterator[bytes], home: Path, max_bytes: int) -> tuple[Path, str, int]:
     """Write the stream to a spool file; returns (path, sha256, size). Raises 413 past `max_bytes`."""
-    fd, name = tempfile.mkstemp(dir=spool_dir(home), prefix="up-")
+    fd, name = owned_tempfile(upload_spool_dir(home), "up-")
     path = Path(name)
     digest = hashlib.sha256()
     size = 0

@@ -112,7 +112,7 @@ def test_oversize_upload_is_413_and_leaves_no_row(app_client, keys, areas, tmp_p
     assert r.status_code == 413 and "1000" in r.json()["message"]
     after = len(app_client.get("/v1/areas/alpha/logs", headers=auth(keys["uploader"])).json())
     assert after == before
-    from api.services.uploads import spool_dir
+    from storage.temp_files import upload_spool_dir as spool_dir
 
     assert list(spool_dir(settings.home_dir).iterdir()) == []
 

@@ -1,0 +1,80 @@
+"""The reaper: no job hangs in `running`. It fails stages whose heartbeat went stale (their worker
+died or lost the database for longer than the timeout) and jobs that waited too long for their next
+stage to start (its message was lost), each with a reason that says so, and it removes the temporary
+files of processes that died on this host. Every change is conditional, so any number of API
+processes may run it at once. The job can then be retried (`POST /v1/jobs/{id}/retry`)."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from storage import repositories as repo
+from storage.db import session_scope
+from storage.models import utcnow
+from storage.settings import Settings
+from storage.temp_files import clean_upload_spool
+
+log = logging.getLogger("fleetcast.reaper")
+
+
+@dataclass(frozen=True, slots=True)
+class Reaped:
+    stages: int = 0
+    jobs: int = 0
+    temp_files: int = 0
+
+
+def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
+    now = now or utcnow()
+    stale_cutoff = now - timedelta(seconds=settings.stage_heartbeat_timeout_s)
+    stall_cutoff = now - timedelta(seconds=settings.stage_pickup_timeout_s)
+    stages = jobs = 0
+    with session_scope() as s:
+        for st in repo.stale_stages(s, stale_cutoff):
+            reason = (f"no heartbeat from its worker for over {settings.stage_heartbeat_timeout_s:g} s "
+                      "(the worker died or lost the database); retry the job")
+            if repo.fail_stale_stage(s, st.id, stale_cutoff, reason):
+                stages += 1
+                log.warning("reaped stage %s of job %s: %s", st.name, st.job_id, reason)
+    with session_scope() as s:
+        for job in repo.stalled_jobs(s, stall_cutoff):
+            reason = (f"no stage started for over {settings.stage_pickup_timeout_s:g} s (its task was lost, "
+                      "perhaps by a broker restart, or no worker serves its queue); retry the job")
+            if repo.fail_stalled_job(s, job.id, stall_cutoff, reason):
+                jobs += 1
+                log.warning("reaped job %s: %s", job.id, reason)
+    return Reaped(stages, jobs, clean_temporaries(settings))
+
+
+def clean_temporaries(settings: Settings) -> int:
+    """Partial uploads and blob-store temporaries whose process died."""
+    from storage.blobs import get_blob_store
+
+    return clean_upload_spool(settings.home_dir) + get_blob_store().clean_temporaries()
+
+
+class ReaperThread:
+    """Runs `reap_once` every `reaper_interval_s` in a daemon thread of a long-lived process."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="reaper", daemon=True)
+
+    def start(self) -> ReaperThread:
+        if self.settings.reaper_interval_s > 0:
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.settings.reaper_interval_s):
+            try:
+                reap_once(self.settings)
+            except Exception as e:  # the database is down: try again next time
+                log.warning("reaper pass failed: %s: %s", type(e).__name__, e)
