@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 from celery import chain, chord
+from sqlalchemy.orm import Session
 
+from core.errors import FleetcastError
+from storage import repositories as repo
+from storage.models import Job
 from storage.settings import Settings
 from workers.stages import PER_LOG_STAGES
 from workers.tasks import finish_stage_parts, run_stage, run_stage_part
@@ -34,3 +38,45 @@ def enqueue_log_validation(log_id: str) -> None:
     from workers.tasks import validate_log
 
     validate_log.apply_async((log_id,), queue="cpu")
+
+
+class RestartRefused(FleetcastError):
+    """The job cannot be restarted: not failed or cancelled, nothing left to run, or restarted already."""
+
+    kind = "restart_refused"
+
+
+class BrokerUnavailable(FleetcastError):
+    kind = "broker_unavailable"
+
+
+def restart_job(session: Session, job: Job, settings: Settings) -> Job:
+    """Move a failed or cancelled job to its next run and enqueue its unfinished stages (finished ones
+    are kept; their outputs are reused). Messages of the old run still in the broker then do nothing.
+    Shared by `POST /v1/jobs/{id}/retry` and the reaper."""
+    if job.state not in ("failed", "cancelled"):
+        raise RestartRefused(f"job is {job.state}; only failed or cancelled jobs can be retried", job=job.id)
+    remaining = [st for st in job.stages if st.state != "succeeded"]
+    if not remaining:
+        raise RestartRefused("every stage of this job already succeeded; start a new job instead", job=job.id)
+    if not repo.restart_job(session, job.id, job.run):
+        raise RestartRefused("the job was restarted by another request", job=job.id)
+    for st in remaining:
+        st.state, st.reason, st.progress, st.finished_at = "queued", None, 0.0, None
+    repo.reset_unfinished_parts(session, job.id)
+    session.commit()
+    session.refresh(job)
+    enqueue_or_fail(session, job, [st.name for st in remaining], settings)
+    return job
+
+
+def enqueue_or_fail(session: Session, job: Job, stages: list[str], settings: Settings) -> None:
+    """Enqueue the job's chain; if the broker refuses, the job says so instead of waiting forever."""
+    try:
+        enqueue_job(job.id, job.run, stages, job.spec["train_log_ids"] + job.spec["eval_log_ids"], settings)
+    except Exception as e:  # any broker failure
+        repo.set_job_state(session, job.id, "failed", reason=f"could not be queued: broker unreachable "
+                           f"({type(e).__name__}: {e}); retry the job", run=job.run)
+        session.commit()
+        raise BrokerUnavailable(f"job {job.id} was recorded but could not be queued ({type(e).__name__}); retry "
+                                "it once the broker is back", job=job.id) from e

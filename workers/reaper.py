@@ -1,8 +1,10 @@
 """The reaper: no job hangs in `running`. It fails stages whose heartbeat went stale (their worker
 died or lost the database for longer than the timeout) and jobs that waited too long for their next
-stage to start (its message was lost), each with a reason that says so, and it removes the temporary
-files of processes that died on this host. Every change is conditional, so any number of API
-processes may run it at once. The job can then be retried (`POST /v1/jobs/{id}/retry`)."""
+stage to start (its message was lost), each with a reason that says so, then restarts such a job
+from its unfinished stages while the stage has attempts left (`stage_max_attempts`): a worker that
+vanished is replaced by whichever worker takes the new message, and finished work is reused. It also
+removes the temporary files of processes that died on this host. Every change is conditional, so any
+number of API processes may run it at once."""
 
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from storage.db import session_scope
 from storage.models import utcnow
 from storage.settings import Settings
 from storage.temp_files import clean_upload_spool
+from workers.pipeline import BrokerUnavailable, RestartRefused, restart_job
 
 log = logging.getLogger("fleetcast.reaper")
 
@@ -35,18 +38,34 @@ def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
     with session_scope() as s:
         for st in repo.stale_stages(s, stale_cutoff):
             reason = (f"no heartbeat from its worker for over {settings.stage_heartbeat_timeout_s:g} s "
-                      "(the worker died or lost the database); retry the job")
+                      "(the worker died or lost the database)")
             if repo.fail_stale_stage(s, st.id, stale_cutoff, reason):
                 stages += 1
-                log.warning("reaped stage %s of job %s: %s", st.name, st.job_id, reason)
+                _restart_or_leave(s, st.job_id, f"stage {st.name}: {reason}",
+                                  st.attempts < settings.stage_max_attempts, settings)
     with session_scope() as s:
         for job in repo.stalled_jobs(s, stall_cutoff):
             reason = (f"no stage started for over {settings.stage_pickup_timeout_s:g} s (its task was lost, "
-                      "perhaps by a broker restart, or no worker serves its queue); retry the job")
+                      "perhaps by a broker restart, or no worker serves its queue)")
             if repo.fail_stalled_job(s, job.id, stall_cutoff, reason):
                 jobs += 1
-                log.warning("reaped job %s: %s", job.id, reason)
+                _restart_or_leave(s, job.id, reason, job.run < settings.stage_max_attempts, settings)
     return Reaped(stages, jobs, clean_temporaries(settings))
+
+
+def _restart_or_leave(session, job_id: str, reason: str, may_restart: bool, settings: Settings) -> None:  # noqa: ANN001
+    """Within its attempts a reaped job starts again from its unfinished stages, as a retry would; past
+    them it stays failed, with the reason."""
+    session.commit()
+    job = repo.job_by_id(session, job_id)
+    if not may_restart:
+        log.warning("reaped job %s, attempts used up, left failed: %s", job_id, reason)
+        return
+    try:
+        restart_job(session, job, settings)
+        log.warning("reaped job %s (%s); restarted as run %d", job_id, reason, job.run)
+    except (RestartRefused, BrokerUnavailable) as e:
+        log.warning("reaped job %s (%s); not restarted: %s", job_id, reason, e)
 
 
 def clean_temporaries(settings: Settings) -> int:

@@ -14,7 +14,7 @@ from core.pipeline.config import STAGES, job_config
 from storage import repositories as repo
 from storage.models import Area, Bundle, Job, JobStage, JobStagePart
 from storage.settings import Settings
-from workers.pipeline import enqueue_job
+from workers.pipeline import BrokerUnavailable, RestartRefused, enqueue_or_fail, restart_job
 from workers.stages import PER_LOG_STAGES
 
 
@@ -96,31 +96,19 @@ def cancel_job(session: Session, job: Job) -> Job:
 
 
 def retry_job(session: Session, settings: Settings, job: Job) -> Job:
-    if job.state not in ("failed", "cancelled"):
-        raise ApiError(409, "conflict", f"job is {job.state}; only failed or cancelled jobs can be retried")
-    remaining = [st for st in job.stages if st.state != "succeeded"]
-    if not remaining:
-        raise ApiError(409, "conflict", "every stage of this job already succeeded; start a new job instead")
-    if not repo.restart_job(session, job.id, job.run):
-        raise ApiError(409, "conflict", "the job was restarted by another request")
-    for st in remaining:
-        st.state, st.reason, st.progress, st.finished_at = "queued", None, 0.0, None
-    repo.reset_unfinished_parts(session, job.id)
-    session.commit()
-    session.refresh(job)
-    _enqueue(session, job, [st.name for st in remaining], settings)
-    return job
+    try:
+        return restart_job(session, job, settings)
+    except RestartRefused as e:
+        raise ApiError(409, "conflict", e.message) from e
+    except BrokerUnavailable as e:
+        raise ApiError(503, "broker_unavailable", e.message) from e
 
 
 def _enqueue(session: Session, job: Job, stages: list[str], settings: Settings) -> None:
     try:
-        enqueue_job(job.id, job.run, stages, job.spec["train_log_ids"] + job.spec["eval_log_ids"], settings)
-    except Exception as e:  # any broker failure: say so on the job instead of leaving it queued forever
-        repo.set_job_state(session, job.id, "failed", reason=f"could not be queued: broker unreachable "
-                           f"({type(e).__name__}: {e}); retry the job", run=job.run)
-        session.commit()
-        raise ApiError(503, "broker_unavailable", f"job {job.id} was recorded but could not be queued "
-                       f"({type(e).__name__}); retry it once the broker is back") from e
+        enqueue_or_fail(session, job, stages, settings)
+    except BrokerUnavailable as e:
+        raise ApiError(503, "broker_unavailable", e.message) from e
 
 
 def job_public(job: Job, area_name: str) -> JobPublic:

@@ -25,7 +25,7 @@ def settings(test_home):
     return s
 
 
-def _job(stage_states, job_state="running", age_s=0.0, beat_age_s=None):
+def _job(stage_states, job_state="running", age_s=0.0, beat_age_s=None, attempts=1, run=1):
     from storage.db import session_scope
     from storage.models import Area, Job, JobStage, utcnow
 
@@ -35,10 +35,11 @@ def _job(stage_states, job_state="running", age_s=0.0, beat_age_s=None):
                     origin_lon=0)
         s.add(area)
         s.flush()
-        job = Job(area_id=area.id, state=job_state, spec={"config": job_config(list(BASELINES), None).as_dict()},
+        spec = {"train_log_ids": [], "eval_log_ids": [], "config": job_config(list(BASELINES), None).as_dict()}
+        job = Job(area_id=area.id, state=job_state, spec=spec, run=run,
                   created_at=now - timedelta(seconds=age_s), started_at=now - timedelta(seconds=age_s))
         for k, (name, state) in enumerate(stage_states):
-            st = JobStage(name=name, position=k, state=state)
+            st = JobStage(name=name, position=k, state=state, attempts=attempts if state != "queued" else 0)
             if state in ("running", "succeeded"):
                 st.started_at = now - timedelta(seconds=age_s)
                 st.heartbeat_at = now - timedelta(seconds=age_s if beat_age_s is None else beat_age_s)
@@ -59,30 +60,49 @@ def _states(job_id):
         return job.state, job.reason, {st.name: (st.state, st.reason) for st in job.stages}
 
 
-def test_a_stage_whose_heartbeat_went_stale_fails_with_the_reason(settings):
+def _run(job_id):
+    from storage import repositories as repo
+    from storage.db import session_scope
+
+    with session_scope() as s:
+        return repo.job_by_id(s, job_id).run
+
+
+def test_a_stage_whose_heartbeat_went_stale_is_restarted_while_it_has_attempts(settings):
     from workers.reaper import reap_once
 
-    job = _job([("validate", "succeeded"), ("train", "running")], age_s=120)
-    other = _job([("validate", "succeeded"), ("train", "running")], age_s=120, beat_age_s=5)
-    reaped = reap_once(settings)
-    assert reaped.stages >= 1
+    job = _job([("validate", "succeeded"), ("train", "running")], age_s=120, attempts=1)
+    beating = _job([("validate", "succeeded"), ("train", "running")], age_s=120, beat_age_s=5)
+    assert reap_once(settings).stages >= 1
     state, reason, stages = _states(job)
-    assert state == "failed" and reason.startswith("stage train failed: no heartbeat from its worker for over 60 s")
-    assert stages["train"][0] == "failed" and "worker died" in stages["train"][1]
-    assert _states(other)[0] == "running"  # it beat 5 s ago: slow, not lost
+    # A new run from the unfinished stage; the finished one is kept, and the old run's messages are void.
+    assert (state, _run(job)) == ("queued", 2)
+    assert stages == {"validate": ("succeeded", None), "train": ("queued", None)}
+    assert _states(beating)[0] == "running"  # it beat 5 s ago: slow, not lost
     assert reap_once(settings).stages == 0  # a second pass (or a second reaper) changes nothing
 
 
-def test_a_job_whose_next_stage_never_started_fails_after_the_pickup_timeout(settings):
+def test_a_stale_stage_out_of_attempts_fails_with_the_reason(settings):
+    from workers.reaper import reap_once
+
+    job = _job([("validate", "succeeded"), ("train", "running")], age_s=120, attempts=3)
+    reap_once(settings)
+    state, reason, stages = _states(job)
+    assert state == "failed" and reason.startswith("stage train failed: no heartbeat from its worker for over 60 s")
+    assert stages["train"][0] == "failed" and "worker died" in stages["train"][1]
+
+
+def test_a_job_whose_next_stage_never_started_is_restarted_after_the_pickup_timeout(settings):
     from workers.reaper import reap_once
 
     lost = _job([("validate", "succeeded"), ("train", "queued")], age_s=900)
+    given_up = _job([("validate", "succeeded"), ("train", "queued")], age_s=900, run=3)
     waiting = _job([("validate", "succeeded"), ("train", "queued")], age_s=30)
     queued = _job([("validate", "queued")], job_state="queued", age_s=30)
     reap_once(settings)
-    state, reason, stages = _states(lost)
-    assert state == "failed" and "no stage started for over 600 s" in reason
-    assert stages["train"] == ("queued", None)
+    assert (_states(lost)[0], _run(lost)) == ("queued", 2)
+    state, reason, stages = _states(given_up)
+    assert state == "failed" and "no stage started for over 600 s" in reason and _run(given_up) == 3
     assert _states(waiting)[0] == "running"
     assert _states(queued)[0] == "queued"
 
