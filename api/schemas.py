@@ -103,6 +103,8 @@ class JobPublic(BaseModel):
     area: str
     state: Literal["queued", "running", "succeeded", "failed", "cancelled"]
     reason: str | None
+    # 1, then one more for each retry, by a user or by the reaper after a lost worker or message.
+    run: int
     progress: float
     stages: list[StagePublic]
     train_log_ids: list[str]

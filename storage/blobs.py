@@ -29,7 +29,7 @@ class BlobNotFound(StorageError):
     kind = "blob_not_found"
 
 
-def _check_key(key: str) -> str:
+def check_key(key: str) -> str:
     # Keys are built by the service from ids and hashes; refuse anything that could escape the root.
     parts = key.split("/")
     if not key or key.startswith("/") or any(p in ("", ".", "..") for p in parts) or "\\" in key:
@@ -59,7 +59,7 @@ class LocalBlobStore:
         self.tmp.mkdir(parents=True, exist_ok=True)
 
     def _path(self, key: str) -> Path:
-        return self.root / _check_key(key)
+        return self.root / check_key(key)
 
     def exists(self, key: str) -> bool:
         return self._path(key).is_file()
@@ -135,116 +135,13 @@ class LocalBlobStore:
         return remove_orphans(self.tmp, ("w-",), older_than_s)
 
 
-class S3BlobStore:
-    def __init__(self, client, bucket: str, spool_dir: Path) -> None:  # noqa: ANN001 - boto3 client
-        self.client = client
-        self.bucket = bucket
-        self.spool_dir = Path(spool_dir)
-        self.spool_dir.mkdir(parents=True, exist_ok=True)
-
-    def _fail(self, what: str, key: str, e: Exception) -> StorageError:
-        return StorageError(f"S3 {what} failed: {e}", key=key, bucket=self.bucket)
-
-    def exists(self, key: str) -> bool:
-        from botocore.exceptions import ClientError
-
-        try:
-            self.client.head_object(Bucket=self.bucket, Key=_check_key(key))
-            return True
-        except ClientError as e:
-            if e.response.get("Error", {}).get("Code") in ("404", "NoSuchKey", "NotFound"):
-                return False
-            raise self._fail("head", key, e) from e
-
-    def size(self, key: str) -> int:
-        from botocore.exceptions import ClientError
-
-        try:
-            return int(self.client.head_object(Bucket=self.bucket, Key=_check_key(key))["ContentLength"])
-        except ClientError as e:
-            raise self._fail("head", key, e) from e
-
-    @contextmanager
-    def writer(self, key: str) -> Iterator[BinaryIO]:
-        # S3 publishes an object only when its upload completes, so spooling then uploading is atomic.
-        _check_key(key)
-        fd, tmp_name = owned_tempfile(self.spool_dir, "s3w-")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                yield fh
-            self._upload(key, Path(tmp_name))
-        finally:
-            Path(tmp_name).unlink(missing_ok=True)
-
-    def _upload(self, key: str, path: Path) -> None:
-        from botocore.exceptions import BotoCoreError, ClientError
-
-        try:
-            self.client.upload_file(str(path), self.bucket, key)
-        except (ClientError, BotoCoreError) as e:
-            raise self._fail("upload", key, e) from e
-
-    def put_file(self, key: str, path: Path) -> None:
-        self._upload(_check_key(key), Path(path))
-
-    def put_bytes(self, key: str, data: bytes) -> None:
-        with self.writer(key) as out:
-            out.write(data)
-
-    def get_bytes(self, key: str) -> bytes:
-        with self.open_read(key) as fh:
-            return fh.read()
-
-    def open_read(self, key: str) -> BinaryIO:
-        from botocore.exceptions import ClientError
-
-        try:
-            return self.client.get_object(Bucket=self.bucket, Key=_check_key(key))["Body"]
-        except ClientError as e:
-            raise self._fail("get", key, e) from e
-
-    @contextmanager
-    def local_copy(self, key: str) -> Iterator[Path]:
-        from botocore.exceptions import BotoCoreError, ClientError
-
-        fd, tmp_name = owned_tempfile(self.spool_dir, "s3r-")
-        os.close(fd)
-        try:
-            try:
-                self.client.download_file(self.bucket, _check_key(key), tmp_name)
-            except (ClientError, BotoCoreError) as e:
-                raise self._fail("download", key, e) from e
-            yield Path(tmp_name)
-        finally:
-            Path(tmp_name).unlink(missing_ok=True)
-
-    def delete(self, key: str) -> None:
-        self.client.delete_object(Bucket=self.bucket, Key=_check_key(key))
-
-    def list(self, prefix: str) -> list[str]:
-        keys: list[str] = []
-        for page in self.client.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=prefix):
-            keys.extend(obj["Key"] for obj in page.get("Contents", []))
-        return sorted(keys)
-
-    def clean_temporaries(self, older_than_s: float = 3600.0) -> int:
-        """Remove the spool files of uploads and downloads whose process died."""
-        return remove_orphans(self.spool_dir, ("s3w-", "s3r-"), older_than_s)
-
-    def ping(self) -> None:
-        from botocore.exceptions import BotoCoreError, ClientError
-
-        try:
-            self.client.head_bucket(Bucket=self.bucket)
-        except (ClientError, BotoCoreError) as e:
-            raise StorageError(f"S3 bucket unreachable: {e}", bucket=self.bucket) from e
-
-
-def blob_store_from_settings(settings) -> LocalBlobStore | S3BlobStore:  # noqa: ANN001
+def blob_store_from_settings(settings) -> BlobStore:  # noqa: ANN001
     if settings.storage_backend == "local":
         return LocalBlobStore(settings.storage_dir)
     import boto3
     from botocore.config import Config
+
+    from storage.blobs_s3 import S3BlobStore
 
     client = boto3.client(
         "s3",
@@ -257,10 +154,10 @@ def blob_store_from_settings(settings) -> LocalBlobStore | S3BlobStore:  # noqa:
     return S3BlobStore(client, settings.s3_bucket, settings.home_dir / "spool")
 
 
-_store_cache: dict[tuple, LocalBlobStore | S3BlobStore] = {}
+_store_cache: dict[tuple, BlobStore] = {}
 
 
-def get_blob_store() -> LocalBlobStore | S3BlobStore:
+def get_blob_store() -> BlobStore:
     from storage.settings import get_settings
 
     s = get_settings()

@@ -120,7 +120,8 @@ def job_public(job: Job, area_name: str) -> JobPublic:
         stages.append(pub)
     progress = sum(st.progress for st in job.stages) / max(1, len(job.stages))
     return JobPublic(
-        id=job.id, area=area_name, state=job.state, reason=job.reason, progress=progress, stages=stages,
+        id=job.id, area=area_name, state=job.state, reason=job.reason, run=job.run, progress=progress,
+        stages=stages,
         train_log_ids=job.spec["train_log_ids"], eval_log_ids=job.spec["eval_log_ids"],
         models=list(job.spec["config"]["models"]), bundle_id=job.bundle_id, created_at=job.created_at,
         started_at=job.started_at, finished_at=job.finished_at,

@@ -60,6 +60,9 @@ class Fleet:
         self.workers[name] = proc
         return proc
 
+    def stop_worker(self, name: str) -> None:
+        stop(self.workers.pop(name))
+
     def kill_worker(self, name: str) -> None:
         """SIGKILL the worker's whole process group: its main process and the pool child running the
         task die at once, as when the machine is lost; nothing gets to ack or clean up."""

@@ -41,7 +41,7 @@ def test_a_worker_killed_mid_train_is_replaced_and_the_job_succeeds_once(fleet):
     done = fleet.client().follow_job(job["id"], timeout_s=240)
     assert done["state"] == "succeeded", (done, fleet.worker_log("gpu-b"))
     train = stage_of(done, "train")
-    assert train["attempts"] == 2  # the killed attempt and the one the reaper queued again
+    assert train["attempts"] == 2 and done["run"] == 2  # the killed attempt and the one the reaper queued
     bundles = fleet.client().get("/v1/areas/faults/bundles")
     assert [b["version"] for b in bundles] == [1]
     assert orphans(fleet.home) == []
