@@ -59,10 +59,13 @@ class FleetcastClient:
             return self._check(self.http.put(f"/v1/areas/{area}/map", content=fh, params=params)).json()
 
     # Logs
-    def upload_log(self, area: str, path: Path, **topics: str) -> dict:
+    def upload_log(self, area: str, path: Path, on_progress: Callable[[int], None] | None = None,
+                   chunk_bytes: int = 1024 * 1024, **topics: str) -> dict:
+        """Stream the file; `on_progress` gets the bytes sent so far after each chunk."""
         params = {"filename": Path(path).name, **{f"{k}_topic": v for k, v in topics.items() if v}}
         with open(path, "rb") as fh:
-            return self._check(self.http.post(f"/v1/areas/{area}/logs", content=_chunks(fh), params=params)).json()
+            body = _chunks(fh, chunk_bytes, on_progress)
+            return self._check(self.http.post(f"/v1/areas/{area}/logs", content=body, params=params)).json()
 
     def wait_logs(self, area: str, ids: list[str], timeout_s: float = 300.0) -> list[dict]:
         deadline = time.monotonic() + timeout_s
@@ -136,6 +139,10 @@ class FleetcastClient:
         return self.get(f"/v1/bundles/{bundle_id}/report")
 
 
-def _chunks(fh, size: int = 1024 * 1024) -> Iterator[bytes]:  # noqa: ANN001
+def _chunks(fh, size: int = 1024 * 1024, on_progress: Callable[[int], None] | None = None) -> Iterator[bytes]:  # noqa: ANN001
+    sent = 0
     while block := fh.read(size):
         yield block
+        sent += len(block)  # after the yield: the chunk has been handed to the connection
+        if on_progress:
+            on_progress(sent)

@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 
 from api.cli.client import FleetcastClient
-from api.cli.render import JobProgressDisplay, console, print_report
+from api.cli.render import JobProgressDisplay, console, print_report, upload_progress
 from storage.settings import get_settings
 
 jobs_app = typer.Typer(help="Start jobs.", no_args_is_help=True)
@@ -40,10 +40,13 @@ def upload(
     """Upload MCAP drive logs to an area."""
     c = client(url, key)
     ids = []
-    for f in files:
-        row = c.upload_log(area, f, obstacles=obstacles_topic)
-        ids.append(row["id"])
-        console.print(f"uploaded {f.name}: log {row['id']} ({row['status']})")
+    with upload_progress() as progress:
+        for f in files:
+            task = progress.add_task(f.name, total=f.stat().st_size)
+            row = c.upload_log(area, f, on_progress=lambda sent, t=task: progress.update(t, completed=sent),
+                               obstacles=obstacles_topic)
+            ids.append(row["id"])
+            progress.console.print(f"uploaded {f.name}: log {row['id']} ({row['status']})")
     if wait:
         for row in c.wait_logs(area, ids):
             reason = f" — {row['reason']}" if row["reason"] else ""

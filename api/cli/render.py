@@ -5,7 +5,16 @@ from __future__ import annotations
 from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    DownloadColumn,
+    Progress,
+    TaskProgressColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+    TransferSpeedColumn,
+)
 from rich.table import Column, Table
 
 from api.cli.report_tables import report_tables
@@ -42,6 +51,13 @@ class JobProgressDisplay:
                                                                 state=st["state"], info=info)
             self.progress.update(self.tasks[st["name"]], completed=st["progress"], state=st["state"],
                                  info=info[:70])
+
+
+def upload_progress() -> Progress:
+    """One bar per file being uploaded: bytes sent, rate and time left."""
+    return Progress(TextColumn("{task.description}", table_column=Column(no_wrap=True, overflow="ellipsis")),
+                    BarColumn(bar_width=30), DownloadColumn(), TransferSpeedColumn(), TimeRemainingColumn(),
+                    console=console)
 
 
 def _fmt(v: float | None) -> str:
