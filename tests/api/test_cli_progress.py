@@ -23,7 +23,8 @@ def test_upload_reports_bytes_sent_up_to_the_file_size(app_client, keys, areas, 
     log = straight_line_log(tmp_path / "progress.mcap", n_tracks=12, seconds=40.0, road_test_id="rt-progress")
     seen: list[int] = []
     c = _client(app_client, keys["uploader"])
-    c.upload_log("alpha", log, on_progress=seen.append, chunk_bytes=8 * 1024)
+    row = c.upload_log("alpha", log, on_progress=seen.append, chunk_bytes=8 * 1024)
+    c.wait_logs("alpha", [row["id"]])  # settled, so later tests see no log still being validated
     size = log.stat().st_size
     assert size > 3 * 8 * 1024 and len(seen) == -(-size // (8 * 1024))
     assert seen == sorted(seen) and seen[-1] == size
@@ -34,8 +35,8 @@ def test_the_upload_verb_draws_a_bar_per_file(app_client, keys, areas, tmp_path,
             for i in range(2)]
     monkeypatch.setattr(client_cmds, "client", lambda url, key: _client(app_client, keys["uploader"]))
     monkeypatch.setattr(client_cmds.console, "width", 120)
-    result = CliRunner().invoke(app, ["upload", "alpha", *map(str, logs), "--no-wait"])
+    result = CliRunner().invoke(app, ["upload", "alpha", *map(str, logs)])
     assert result.exit_code == 0, result.output
     for p in logs:
-        assert f"uploaded {p.name}: log " in result.output
+        assert f"uploaded {p.name}: log " in result.output and f"{p.name}: valid" in result.output
     assert "kB" in result.output  # the bar's byte count (rich's DownloadColumn)
