@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import FastAPI
 
+from api.dashboard import install_dashboard
 from api.errors import install_error_handlers
 from api.metrics import RequestTimer
 from api.routers import areas, bundles, health, jobs, logs, maps, metrics
@@ -25,6 +26,7 @@ def create_app() -> FastAPI:
                 app.include_router(getattr(module, name))
     app.include_router(jobs.area_router)
     app.include_router(jobs.router)
+    install_dashboard(app)
     return app
 
 

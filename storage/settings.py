@@ -72,6 +72,11 @@ class Settings(BaseSettings):
     promotion_min_behaviour_count: int = 20
     bundle_lifetime_days: int = 90  # a manifest's `expires`: a vehicle refuses it after this
     latest_lifetime_s: int = 3600  # the signed "latest" document's lifetime (freeze-attack bound)
+    # Dashboard sessions (api/dashboard/session.py): the cookie is signed with this secret, or with one
+    # generated on first use into <home_dir>/dashboard-secret; set it when several API replicas serve
+    # the dashboard, so a session made by one is accepted by the others.
+    dashboard_secret: SecretStr | None = None
+    dashboard_session_hours: float = 8.0
 
     @model_validator(mode="after")
     def _embedded_defaults(self) -> Settings:

@@ -3,20 +3,26 @@ content-addressed results (a redelivered or retried task finds its finished outp
 
 from __future__ import annotations
 
+import functools
 import json
+from collections.abc import Callable
 from typing import Any
 
 from core import __version__ as code_version
+from core.evaluation.samples import sample_document
 from core.labels.lane_geometry import lane_geometry
-from core.models.base import PredictionModel
+from core.logs.tracks import tracks_from_log
+from core.models.base import PredictionModel, TrainingData
 from core.pipeline import indirect, steps
 from core.pipeline.config import config_hash
+from core.raster.source import SceneRasterSource
 from storage import repositories as repo
 from storage.blobs import BlobStore
 from storage.db import session_scope
+from storage.raster_cache import static_layer
 from workers.model_store import load_models, save_models
 from workers.stages import StageContext, _drive_log, area_map
-from workers.training_data import job_rows
+from workers.training_data import RASTER_CONFIG, job_rows
 from workers.warm_start import models_from_archive, source_models
 
 
@@ -99,17 +105,24 @@ def stable_key(ctx: StageContext, stable_bundle_id: str) -> str:
     return f"reports/stable/{config_hash('stable', eval_key(ctx), stable_bundle_id)}.json"
 
 
+def samples_key(ctx: StageContext) -> str:
+    """Where the evaluation's sample predictions are kept, beside its metrics (same inputs, same hash)."""
+    return eval_key(ctx).removesuffix(".json") + ".samples.json"
+
+
 def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     key = eval_key(ctx)
     stable = _stable_bundle(ctx)
     need_stable = stable is not None and not ctx.blobs.exists(stable_key(ctx, stable[0]))
-    if ctx.blobs.exists(key) and not need_stable:
+    need_samples = not ctx.blobs.exists(samples_key(ctx))
+    if ctx.blobs.exists(key) and not need_stable and not need_samples:
         return key, {"reused": True}
     models, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
     source = source_models(ctx)
     stable_models = models_from_archive(ctx.blobs, stable[1]) if stable is not None else None
     data = job_rows(ctx, ctx.eval_logs, training=False,
                     models={**models, **(source or {}), **(stable_models or {})})
+    eval_logs = functools.cache(lambda: _logs(ctx, ctx.eval_logs))  # decoded once, for generation and samples
     if not ctx.blobs.exists(key):
         metrics = steps.evaluate_models(ctx.cfg, models, data, _half(ctx.progress, 0))
         cost = tuned.get("tuning", {}).get("trajectory_cost", {})
@@ -117,13 +130,15 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         if amap is not None and "weights" in cost:
             metrics.update(indirect.evaluate_generation(ctx.cfg, models, data, lane_geometry(amap.index),
                                                         indirect.weights_from_tuning(cost), _half(ctx.progress, 1),
-                                                        _logs(ctx, ctx.eval_logs)))
+                                                        eval_logs()))
         doc: dict[str, Any] = {"metrics": metrics, "windows": int(len(data))}
         if source:
             # The source area's bundle, unchanged, on this area's held-out rows: what adaptation gains.
             doc["zero_shot"] = {"bundle_id": ctx.spec["warm_start_bundle_id"],
                                 "metrics": steps.evaluate_models(ctx.cfg, _comparable(source, models), data)}
         ctx.blobs.put_bytes(key, json.dumps(doc).encode())
+    if need_samples:
+        ctx.blobs.put_bytes(samples_key(ctx), json.dumps(_samples(ctx, models, tuned, data, eval_logs)).encode())
     if stable is not None and stable_models is not None:
         # The stable bundle's models on the same rows: what promotion compares this job's bundle with.
         comparison = {"bundle_id": stable[0], "version": stable[2],
@@ -131,6 +146,21 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         ctx.blobs.put_bytes(stable_key(ctx, stable[0]), json.dumps(comparison).encode())
     return key, {"windows": int(len(data)), "models_evaluated": len(models),
                  "stable_compared": stable[2] if stable is not None else None}
+
+
+def _samples(ctx: StageContext, models: dict[str, PredictionModel], tuned: dict[str, Any], data: TrainingData,
+             eval_logs: Callable[[], list]) -> dict[str, Any]:
+    """A few held-out windows drawn for the report page (core/evaluation/samples.py)."""
+    amap = area_map(ctx)
+    if amap is None:
+        return sample_document(ctx.cfg, models, data, None, RASTER_CONFIG)
+    logs = eval_logs()
+    # The rows' own raster source where a semantic-map model made one; else one over the same layer.
+    rasters = data.rasters or SceneRasterSource(static_layer(ctx.blobs, amap.sha256, amap.graph, RASTER_CONFIG),
+                                                RASTER_CONFIG, [tracks_from_log(log) for log in logs])
+    cost = tuned.get("tuning", {}).get("trajectory_cost", {})
+    weights = indirect.weights_from_tuning(cost)["tuned"] if "weights" in cost else None
+    return sample_document(ctx.cfg, models, data, rasters, RASTER_CONFIG, lane_geometry(amap.index), weights, logs)
 
 
 def _stable_bundle(ctx: StageContext) -> tuple[str, str, int] | None:

@@ -23,7 +23,7 @@ from storage.models import Bundle
 from storage.raster_cache import static_layer
 from storage.settings import get_settings
 from storage.signing import signature_blob_key, signing_key
-from workers.model_stages import eval_key, models_key, stable_key
+from workers.model_stages import eval_key, models_key, samples_key, stable_key
 from workers.model_store import load_models
 from workers.progress import JobCancelled
 from workers.stages import StageContext, area_map, scene_tables
@@ -59,6 +59,23 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "tuning": tuned.get("tuning", {}),
         "config": ctx.cfg.as_dict(),
     }
+
+
+def samples_blob_key(report_key: str) -> str:
+    """Blob key of the sample predictions stored beside the bundle report at `report_key`."""
+    return report_key.removesuffix(".report.json") + ".samples.json"
+
+
+def _samples(ctx: StageContext) -> tuple[bytes | None, dict[str, Any] | None]:
+    """The evaluation's sample predictions and the report's note of them; none for a job evaluated
+    before samples were recorded. They stay out of the archive: vehicles never need them."""
+    key = samples_key(ctx)
+    if not ctx.blobs.exists(key):
+        return None, None
+    data = ctx.blobs.get_bytes(key)
+    doc = json.loads(data)
+    return data, {"format": doc["format"], "windows": len(doc["samples"]), "horizon_s": doc["horizon_s"],
+                  "missing": doc["missing"]}
 
 
 def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
@@ -150,6 +167,7 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         created = now.isoformat()
         expires = (now + timedelta(days=get_settings().bundle_lifetime_days)).isoformat()
         report = _report(ctx, version, created)
+        samples, report["samples"] = _samples(ctx)
         promotion = _promotion(ctx, report)
         report["promotion"] = promotion
         with tempfile.TemporaryDirectory() as tmp:
@@ -181,6 +199,8 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
             archive_key = f"bundles/{ctx.area_id}/{sha}.tar"
             report_key = f"bundles/{ctx.area_id}/{sha}.report.json"
             ctx.blobs.put_bytes(report_key, canonical_json(report))
+            if samples is not None:
+                ctx.blobs.put_bytes(samples_blob_key(report_key), samples)
             # The manifest's signature beside the archive, for the API's latest endpoint (Ed25519 is
             # deterministic: these are the bytes of the archive's manifest.sig).
             ctx.blobs.put_bytes(signature_blob_key(archive_key), canonical_json(key.sign(canonical_json(manifest))))
@@ -209,10 +229,10 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                                               promotion["reason"])
                 return archive_key, {"bundle_id": row.id, "version": version, "sha256": sha}
         except JobCancelled:
-            _discard(ctx, archive_key, report_key, signature_blob_key(archive_key))
+            _discard(ctx, archive_key, report_key, samples_blob_key(report_key), signature_blob_key(archive_key))
             raise
         except IntegrityError:
-            _discard(ctx, archive_key, report_key, signature_blob_key(archive_key))
+            _discard(ctx, archive_key, report_key, samples_blob_key(report_key), signature_blob_key(archive_key))
             with session_scope() as s:
                 existing = repo.bundle_for_job(s, ctx.job_id)
                 if existing is not None:  # a redelivered twin of this task finished first
