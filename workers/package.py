@@ -26,6 +26,7 @@ from storage.signing import signature_blob_key, signing_key
 from workers.model_stages import eval_key, models_key, samples_key, stable_key
 from workers.model_store import load_models
 from workers.progress import JobCancelled
+from workers.report_keys import samples_blob_key
 from workers.stages import StageContext, area_map, scene_tables
 from workers.training_data import RASTER_CONFIG
 
@@ -59,11 +60,6 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "tuning": tuned.get("tuning", {}),
         "config": ctx.cfg.as_dict(),
     }
-
-
-def samples_blob_key(report_key: str) -> str:
-    """Blob key of the sample predictions stored beside the bundle report at `report_key`."""
-    return report_key.removesuffix(".report.json") + ".samples.json"
 
 
 def _samples(ctx: StageContext) -> tuple[bytes | None, dict[str, Any] | None]:

@@ -1,4 +1,5 @@
-"""A job as a Celery canvas: a chain of stage tasks, each routed to its queue."""
+"""A job as a Celery canvas: a chain of stage tasks, each routed to its queue. Tasks are named, not
+imported, so that the API process that enqueues them never loads the stage code (and PyTorch)."""
 
 from __future__ import annotations
 
@@ -6,11 +7,11 @@ from celery import chain, chord
 from sqlalchemy.orm import Session
 
 from core.errors import FleetcastError
+from core.pipeline.config import PER_LOG_STAGE_NAMES
 from storage import repositories as repo
 from storage.models import Job
 from storage.settings import Settings
-from workers.stages import PER_LOG_STAGES
-from workers.tasks import finish_stage_parts, run_stage, run_stage_part
+from workers.celery_app import celery_app
 
 
 def stage_queue(stage: str, settings: Settings) -> str:
@@ -19,11 +20,13 @@ def stage_queue(stage: str, settings: Settings) -> str:
 
 def stage_signature(job_id: str, run: int, name: str, last: bool, log_ids: list[str], settings: Settings):  # noqa: ANN201
     queue = stage_queue(name, settings)
-    if name in PER_LOG_STAGES:
+    if name in PER_LOG_STAGE_NAMES:
         # One task per log, so more workers finish sooner; the chord body closes the stage.
-        header = [run_stage_part.si(job_id, name, run, log_id).set(queue=queue) for log_id in log_ids]
-        return chord(header, finish_stage_parts.s(job_id, name, run, last).set(queue=queue))
-    return run_stage.si(job_id, name, run, last).set(queue=queue)
+        header = [celery_app.signature("fleetcast.run_stage_part", (job_id, name, run, log_id), immutable=True,
+                                       queue=queue) for log_id in log_ids]
+        return chord(header, celery_app.signature("fleetcast.finish_stage_parts", (job_id, name, run, last),
+                                                  queue=queue))
+    return celery_app.signature("fleetcast.run_stage", (job_id, name, run, last), immutable=True, queue=queue)
 
 
 def enqueue_job(job_id: str, run: int, stages: list[str], log_ids: list[str], settings: Settings) -> None:
@@ -35,9 +38,7 @@ def enqueue_job(job_id: str, run: int, stages: list[str], log_ids: list[str], se
 
 
 def enqueue_log_validation(log_id: str) -> None:
-    from workers.tasks import validate_log
-
-    validate_log.apply_async((log_id,), queue="cpu")
+    celery_app.send_task("fleetcast.validate_log", (log_id,), queue="cpu")
 
 
 class RestartRefused(FleetcastError):

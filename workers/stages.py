@@ -21,7 +21,7 @@ from core.logs.tracks import tracks_from_log
 from core.maps.index import MapIndex
 from core.maps.json_format import parse_lane_graph_json
 from core.maps.model import LaneGraph
-from core.pipeline.config import JobConfig, config_from_dict, config_hash
+from core.pipeline.config import PER_LOG_STAGE_NAMES, JobConfig, config_from_dict, config_hash
 from storage import repositories as repo
 from storage.blobs import BlobStore
 from storage.db import session_scope
@@ -187,6 +187,7 @@ PER_LOG_STAGES: dict[str, PerLogStage] = {
         lambda ctx, rid, drive_log: _extract_build(ctx, rid, drive_log),
         "samples_extracted"),
 }
+assert tuple(PER_LOG_STAGES) == PER_LOG_STAGE_NAMES  # the API plans parts by the names alone
 
 
 def run_log_part(ctx: StageContext, stage: str, log_id: str) -> tuple[int, bool]:

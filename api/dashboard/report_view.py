@@ -14,7 +14,7 @@ from api.dashboard.plots import horizon_series, horizon_svg
 from api.dashboard.sample_plots import sample_png
 from storage.blobs import get_blob_store
 from storage.models import Bundle
-from workers.package import samples_blob_key
+from workers.report_keys import samples_blob_key
 
 
 def load_report(bundle: Bundle) -> dict[str, Any]:

@@ -10,12 +10,11 @@ from sqlalchemy.orm import Session
 from api.deps import Principal
 from api.errors import ApiError, not_found
 from api.schemas import JobCreate, JobPublic, StagePublic
-from core.pipeline.config import STAGES, job_config
+from core.pipeline.config import PER_LOG_STAGE_NAMES, STAGES, job_config
 from storage import repositories as repo
 from storage.models import Area, Bundle, Job, JobStage, JobStagePart
 from storage.settings import Settings
 from workers.pipeline import BrokerUnavailable, RestartRefused, enqueue_or_fail, restart_job
-from workers.stages import PER_LOG_STAGES
 
 
 def _split(session: Session, area: Area, body: JobCreate) -> tuple[list[str], list[str]]:
@@ -76,7 +75,7 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     session.add(job)
     session.flush()
     session.add_all(JobStagePart(job_id=job.id, stage=name, log_id=log_id)
-                    for name in stages if name in PER_LOG_STAGES for log_id in train_ids + eval_ids)
+                    for name in stages if name in PER_LOG_STAGE_NAMES for log_id in train_ids + eval_ids)
     session.commit()
     _enqueue(session, job, stages, settings)
     return job

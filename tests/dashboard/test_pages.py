@@ -100,7 +100,7 @@ def test_the_report_names_its_samples_and_they_sit_beside_it(dash_app, world):
     from storage import repositories as repo
     from storage.blobs import get_blob_store
     from storage.db import session_scope
-    from workers.package import samples_blob_key
+    from workers.report_keys import samples_blob_key
 
     with session_scope() as s:
         report_key = repo.bundle_by_id(s, world.job["bundle_id"]).report_key
