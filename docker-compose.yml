@@ -129,7 +129,7 @@ services:
   api:
     <<: *fleetcast-app
     restart: unless-stopped
-    command: ["fleetcast", "serve", "--no-worker", "--host", "0.0.0.0", "--port", "8000"]
+    command: ["fleetcast", "serve", "--no-worker", "--host", "0.0.0.0", "--port", "8000", "--api-processes", "2"]
     secrets: [signing_key]
     ports:
       - "${FLEETCAST_API_PORT:-8000}:8000"

@@ -6,6 +6,7 @@ so a reader never sees half an artifact and a crashed task leaves nothing behind
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 from collections.abc import Iterator
@@ -40,7 +41,7 @@ def check_key(key: str) -> str:
 class BlobStore(Protocol):
     def exists(self, key: str) -> bool: ...
     def size(self, key: str) -> int: ...
-    def put_file(self, key: str, path: Path) -> None: ...
+    def put_file(self, key: str, path: Path, consume: bool = False) -> None: ...
     def put_bytes(self, key: str, data: bytes) -> None: ...
     def get_bytes(self, key: str) -> bytes: ...
     def delete(self, key: str) -> None: ...
@@ -88,7 +89,21 @@ class LocalBlobStore:
             Path(tmp_name).unlink(missing_ok=True)
             raise
 
-    def put_file(self, key: str, path: Path) -> None:
+    def put_file(self, key: str, path: Path, consume: bool = False) -> None:
+        """Store a copy of the file. With `consume` the caller hands the file over: on the same
+        filesystem it is moved into place (fsynced, then renamed) instead of copied, which halves the
+        bytes written for an upload; across filesystems it is copied."""
+        if consume:
+            try:
+                with open(path, "rb+") as fh:
+                    os.fsync(fh.fileno())
+                target = self._path(key)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(path, target)
+                return
+            except OSError as e:
+                if e.errno != errno.EXDEV:
+                    raise StorageError(f"local storage write failed: {e.strerror or e}", key=key) from e
         with self.writer(key) as out, open(path, "rb") as src:
             shutil.copyfileobj(src, out, 1024 * 1024)
 

@@ -64,7 +64,7 @@ class S3BlobStore:
         except (ClientError, BotoCoreError, S3UploadFailedError) as e:  # the transfer manager wraps 5xx
             raise self._fail("upload", key, e) from e
 
-    def put_file(self, key: str, path: Path) -> None:
+    def put_file(self, key: str, path: Path, consume: bool = False) -> None:  # noqa: ARG002 - S3 always copies
         self._upload(check_key(key), Path(path))
 
     def put_bytes(self, key: str, data: bytes) -> None:

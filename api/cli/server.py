@@ -67,6 +67,9 @@ def serve(
     worker: bool = typer.Option(True, "--worker/--no-worker", help="Also run a worker (embedded setup)"),
     migrate: bool = typer.Option(True, "--migrate/--no-migrate", help="Run migrations first"),
     concurrency: int = typer.Option(1, help="Embedded worker processes"),
+    api_processes: int = typer.Option(1, "--api-processes", min=1,
+                                      help="API processes (uvicorn workers) sharing the port; status reads stop "
+                                           "queueing behind uploads in one process"),
 ) -> None:
     """Start the API (and an embedded worker). Prints the URL and, on first start, the admin key."""
     import uvicorn
@@ -106,7 +109,8 @@ def serve(
 
         configure_logging(settings.log_format)
         # log_config=None keeps the handler above: uvicorn's own loggers propagate to it.
-        uvicorn.run("api.app:app", host=host, port=port, log_level="warning", log_config=None)
+        uvicorn.run("api.app:app", host=host, port=port, log_level="warning", log_config=None,
+                    workers=api_processes)
     finally:
         reaper.stop()
         if proc is not None:

@@ -33,7 +33,7 @@ def register_log(area_id: str, spool: Path, sha: str, size: int, filename: str,
     key = f"logs/{area_id}/{sha}.mcap"
     store = get_blob_store()
     if not store.exists(key):
-        store.put_file(key, spool)
+        store.put_file(key, spool, consume=True)  # the spool file is ours to hand over
     try:
         with session_scope() as s:
             row = DriveLogRecord(area_id=area_id, sha256=sha, size_bytes=size, filename=filename, blob_key=key,
