@@ -27,7 +27,12 @@ def get_session() -> Iterator[Session]:
 # Function scope: the transaction commits when the handler returns, before the response is sent (so a
 # 201 means committed), and no connection is held while a response streams.
 SessionDep = Annotated[Session, Depends(get_session, scope="function")]
-SettingsDep = Annotated[Settings, Depends(get_settings)]
+async def current_settings() -> Settings:
+    # async: a plain function dependency would cost every request a threadpool hop for a cached object.
+    return get_settings()
+
+
+SettingsDep = Annotated[Settings, Depends(current_settings)]
 
 
 @dataclass(frozen=True, slots=True)
