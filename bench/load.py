@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> dict:
     size = int(args.upload_mb * MB)
     with tempfile.TemporaryDirectory(prefix="fleetcast-load-", dir=args.tmp) as tmp_name:
         tmp = Path(tmp_name)
-        with load_service.start(args.backend, tmp) as service, httpx.Client(
+        with load_service.start(args.backend, tmp, args.api_processes) as service, httpx.Client(
                 base_url=service.url, headers={"Authorization": f"Bearer {service.key}"}, timeout=120) as client:
             setup = prepare(client, tmp)
             hist_before = job_histogram(client)
@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> dict:
             parent.recv()
             sampler = MemorySampler(service)
             worker_pids = sampler.worker_pids()
-            api_rss_before = load_service.rss_bytes(service.api_pid)
+            api_rss_before = sum(load_service.rss_bytes(p) for p in service.api_pids())
             sampler.start()
             cpu_before, sys_before = cpu_of(service, worker_pids), system_busy()
             start_at = time.monotonic() + 0.5
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> dict:
             sampler.stop_event.set()
             sampler.join()
             cpu_after, sys_after = cpu_of(service, sampler.worker_pids()), system_busy()
-            api_hwm = load_service.peak_rss_bytes(service.api_pid)
+            api_hwm = sum(load_service.peak_rss_bytes(p) for p in service.api_pids())
             hist_after = job_histogram(client)
             checks = verify(client, service, setup["area_id"], uploaded["records"])
         # What the service said, kept only when something failed (the temporary directory goes next).
@@ -146,6 +146,8 @@ def _ms(seconds: float | None) -> float | None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--backend", choices=["embedded", "production"], default="embedded")
+    parser.add_argument("--api-processes", type=int, default=1,
+                        help="production: API processes (`fleetcast serve --api-processes`); their RSS is summed")
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--pollers", type=int, default=50)
     parser.add_argument("--poll-interval-s", type=float, default=0.5,

@@ -36,15 +36,15 @@ class MemorySampler(threading.Thread):
         while not self.stop_event.is_set():
             if time.monotonic() - refreshed > 1.0:
                 pids, refreshed = self.worker_pids(), time.monotonic()
-            self.api_peak = max(self.api_peak, load_service.rss_bytes(self.service.api_pid))
+            self.api_peak = max(self.api_peak, sum(load_service.rss_bytes(p) for p in self.service.api_pids()))
             self.worker_peak = max(self.worker_peak, sum(load_service.rss_bytes(p) for p in pids))
             self.stop_event.wait(self.period_s)
 
 
 def cpu_of(service: load_service.Service, pids: list[int]) -> tuple[float, float, float]:
     """(API user, API system, workers user + system) CPU seconds so far."""
-    api_user, api_sys = load_service.cpu_seconds(service.api_pid)
-    return api_user, api_sys, sum(sum(load_service.cpu_seconds(p)) for p in pids)
+    times = [load_service.cpu_seconds(p) for p in service.api_pids()]
+    return sum(t[0] for t in times), sum(t[1] for t in times), sum(sum(load_service.cpu_seconds(p)) for p in pids)
 
 
 def system_busy() -> tuple[float, float]:

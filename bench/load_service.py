@@ -45,6 +45,10 @@ class Service:
     storage_dir: Path  # blobs are local on both backends
     api_pid: int
     worker_pids: list[int]  # roots of the worker process trees (the embedded worker is under api_pid)
+    api_children_serve: bool = False  # the API's children are more API processes (--api-processes)
+
+    def api_pids(self) -> list[int]:
+        return [self.api_pid, *(descendants(self.api_pid) if self.api_children_serve else [])]
 
 
 def free_port() -> int:
@@ -113,7 +117,7 @@ def embedded(tmp: Path) -> Iterator[Service]:
 
 
 @contextmanager
-def production(tmp: Path) -> Iterator[Service]:
+def production(tmp: Path, api_processes: int = 1) -> Iterator[Service]:
     import redis
     import sqlalchemy as sa
 
@@ -148,13 +152,15 @@ def production(tmp: Path) -> Iterator[Service]:
                          "--without-mingle"], env, tmp / "worker.log")
         procs.append(worker)
         port = free_port()
-        api = _spawn([*CLI, "serve", "--port", str(port), "--no-worker", "--no-migrate"], env, tmp / "serve.log")
+        api = _spawn([*CLI, "serve", "--port", str(port), "--no-worker", "--no-migrate", "--api-processes",
+                      str(api_processes)], env, tmp / "serve.log")
         procs.append(api)
         url = f"http://127.0.0.1:{port}"
         _wait_ready(url, api, tmp / "serve.log")
-        yield Service("production", "Postgres (throwaway database), Redis broker and result backend, local "
-                      "storage directory, 1 Celery worker process (concurrency 1)", url, token, home,
-                      home / "storage", api.pid, [worker.pid])
+        yield Service("production", f"Postgres (throwaway database), Redis broker and result backend, local "
+                      f"storage directory, 1 Celery worker process (concurrency 1), {api_processes} API "
+                      "process(es)", url, token, home, home / "storage", api.pid, [worker.pid],
+                      api_children_serve=api_processes > 1)
     finally:
         for p in reversed(procs):
             _stop(p)
@@ -165,8 +171,8 @@ def production(tmp: Path) -> Iterator[Service]:
         broker.close()
 
 
-def start(backend: str, tmp: Path):  # noqa: ANN201 - a context manager of Service
-    return embedded(tmp) if backend == "embedded" else production(tmp)
+def start(backend: str, tmp: Path, api_processes: int = 1):  # noqa: ANN201 - a context manager of Service
+    return embedded(tmp) if backend == "embedded" else production(tmp, api_processes)
 
 
 # Process trees, from /proc.
