@@ -90,16 +90,7 @@ class PredictionModel(ABC):
 
     @classmethod
     def from_overrides(cls, overrides: dict[str, Any] | None) -> PredictionModel:
-        fields = {f.name for f in dataclasses.fields(cls.Config)}
-        unknown = set(overrides or {}) - fields
-        if unknown:
-            raise ConfigError(
-                f"unknown config key(s) {sorted(unknown)} for model {cls.name}; known: {sorted(fields)}",
-                model=cls.name,
-            )
-        if overrides is not None and not isinstance(overrides, dict):
-            raise ConfigError(f"overrides of model {cls.name} must be an object", model=cls.name)
-        return cls(cls.Config(**(overrides or {})))
+        return cls(build_config(cls.Config, cls.name, overrides))
 
     @abstractmethod
     def fit(self, data: TrainingData) -> dict[str, Any]:
@@ -149,3 +140,15 @@ class PredictionModel(ABC):
         if doc.get("format_version") != EXPORT_FORMAT_VERSION:
             raise ConfigError("unsupported model file version", found=doc.get("format_version"))
         return cls(cls.Config(**doc["config"]), doc.get("params", {}))
+
+
+def build_config(config_cls: type, model: str, overrides: dict[str, Any] | None) -> Any:
+    """A model's config from a job's overrides: unknown keys and bad values are named."""
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ConfigError(f"overrides of model {model} must be an object", model=model)
+    fields = {f.name for f in dataclasses.fields(config_cls)}
+    unknown = set(overrides or {}) - fields
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {sorted(unknown)} for model {model}; known: {sorted(fields)}",
+                          model=model)
+    return config_cls(**(overrides or {}))

@@ -14,7 +14,7 @@ from core.features.annotate import AnnotateConfig
 from core.features.history import HistoryConfig
 from core.features.pedestrian import PedestrianNeighbourhoodConfig
 from core.labels.config import LabelConfig
-from core.models.registry import DEFAULT_MODELS, model_class
+from core.models.registry import DEFAULT_MODELS, model_config
 from core.onboard.dispatch import DispatchConfig
 from core.pipeline.checks import number, numbers
 from core.trajectory.config import GenerationConfig
@@ -110,8 +110,8 @@ def job_config(models: list[str] | None, overrides: dict[str, Any] | None) -> Jo
     built = {k: _build(cls, k, overrides.get(k, {}) or {}) for k, cls in sections.items()}
     step_s = built["annotate"].step_s
     for name in set(names) | set(model_overrides):
-        model = model_class(name).from_overrides(model_overrides.get(name))  # validates now, not mid-job
-        model_step = getattr(model.config, "step_s", step_s)
+        model_cfg = model_config(name, model_overrides.get(name))  # validates now, not mid-job
+        model_step = getattr(model_cfg, "step_s", step_s)
         if model_step != step_s:
             raise ConfigError(f"models.{name}.step_s ({model_step}) must equal annotate.step_s ({step_s})")
     for section in ("history", "evaluation", "labels", "pedestrian", "generation"):

@@ -15,7 +15,6 @@ candidates, mask) and returns probabilities.
 from __future__ import annotations
 
 from abc import abstractmethod
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -30,31 +29,14 @@ from core.models.neural import onnx_export
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
-    TrainingConfig,
     fit,
     training_fields,
 )
-from core.pipeline.checks import number
 
 PREDICT_BATCH = 1024
 # Masked slots' score: finite, so softmax over a row with no candidate is uniform (then zeroed by the
 # mask) instead of NaN; -1e9 is far below any real score and representable in bf16 and fp32.
 MASKED_SCORE = -1e9
-
-
-@dataclass(frozen=True)
-class CandidateModelConfig(TrainingConfig):
-    history_steps: int = 20  # the most recent steps of the `history` sub-key the MLP sees (2 s at 10 Hz)
-    hidden: int = 64  # Apollo's junction MLP: 60 → 30 → 12
-    embed: int = 32  # size of the obstacle and candidate encodings
-
-    def __post_init__(self) -> None:
-        TrainingConfig.__post_init__(self)
-        number("models.candidates", "history_steps", self.history_steps, 1, 200, integer=True)
-        number("models.candidates", "hidden", self.hidden, 2, 4096, integer=True)
-        number("models.candidates", "embed", self.embed, 2, 4096, integer=True)
-
-
 
 
 def _mlp(inp: int, hidden: int, out: int) -> nn.Sequential:

@@ -4,18 +4,12 @@ in or approaching a junction, over the up to 12 exits' features with their avail
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from core.labels.classes import N_SECTORS
 from core.models.candidate_inputs import EXIT_CHANNELS, exit_inputs
-from core.models.neural.candidates import CandidateModel, CandidateModelConfig
-
-
-@dataclass(frozen=True)
-class JunctionExitConfig(CandidateModelConfig):
-    pass
+from core.models.neural.candidates import CandidateModel
+from core.models.neural.configs import JunctionExitConfig
 
 
 class JunctionExitModel(CandidateModel):

@@ -8,23 +8,12 @@ obstacle's history encoding; a masked softmax over the K candidate slots (candid
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from core.labels.config import LabelConfig
 from core.models.candidate_inputs import lane_sequence_channels, lane_sequence_inputs
-from core.models.neural.candidates import CandidateModel, CandidateModelConfig
-from core.pipeline.checks import number
-
-
-@dataclass(frozen=True)
-class LaneSequenceConfig(CandidateModelConfig):
-    lane_points: int = 10  # centreline points per candidate the MLP sees (10 × 4 m by default)
-
-    def __post_init__(self) -> None:
-        CandidateModelConfig.__post_init__(self)
-        number("models.lane_sequence", "lane_points", self.lane_points, 1, 200, integer=True)
+from core.models.neural.candidates import CandidateModel
+from core.models.neural.configs import LaneSequenceConfig
 
 
 class LaneSequenceModel(CandidateModel):

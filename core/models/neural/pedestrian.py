@@ -13,7 +13,6 @@ constant-velocity baseline rather than noise: the pedestrian data sets are small
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -33,16 +32,15 @@ from core.models.inputs import (
     to_obstacle_points,
 )
 from core.models.neural import onnx_export
+from core.models.neural.configs import PEDESTRIAN_LOSSES, PedestrianConfig
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
-    TrainingConfig,
     fit,
     training_fields,
 )
 from core.models.neural.trajectory_net import masked_mse
 from core.models.pedestrian_inputs import NEIGHBOUR_CHANNELS, neighbour_inputs
-from core.pipeline.checks import number
 
 PREDICT_BATCH = 256
 PEDESTRIAN = TYPE_CODES["pedestrian"]
@@ -58,38 +56,7 @@ def masked_distance(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tenso
 
 
 LOSSES = {"mse": masked_mse, "distance": masked_distance}
-
-
-@dataclass(frozen=True)
-class PedestrianConfig(TrainingConfig):
-    steps: int = 30  # 3 s at step_s
-    step_s: float = 0.1  # of the labels, and of the history the constant-velocity prior is taken from
-    hidden: int = 64  # target encoding and attention width
-    embed: int = 32
-    neighbour_hidden: int = 32
-    heads: int = 2
-    cv_residual: bool = True
-    # The correction over constant velocity is a few centimetres; 2e-3 overshoots it (ETH/UCY, docs/pedestrian.md).
-    learning_rate: float = 1e-3
-    # mse: squared error (core.models.neural.trajectory_net.masked_mse); distance: mean Euclidean error, which
-    # is what ADE measures and weighs the rare large misses less (docs/pedestrian.md compares the two).
-    loss: str = "mse"
-
-    def __post_init__(self) -> None:
-        TrainingConfig.__post_init__(self)
-        s = "models.pedestrian"
-        number(s, "steps", self.steps, 1, 200, integer=True)
-        number(s, "step_s", self.step_s, 0.0, 1.0, open_lo=True)
-        number(s, "hidden", self.hidden, 4, 4096, integer=True)
-        number(s, "embed", self.embed, 4, 4096, integer=True)
-        number(s, "neighbour_hidden", self.neighbour_hidden, 4, 4096, integer=True)
-        number(s, "heads", self.heads, 1, 64, integer=True)
-        if self.hidden % self.heads:
-            raise ConfigError("models.pedestrian.hidden must be a multiple of heads", section=s, key="heads")
-        if not isinstance(self.cv_residual, bool):
-            raise ConfigError("models.pedestrian.cv_residual must be true or false", section=s, key="cv_residual")
-        if self.loss not in LOSSES:
-            raise ConfigError(f"models.pedestrian.loss must be one of {sorted(LOSSES)}", section=s, key="loss")
+assert tuple(LOSSES) == PEDESTRIAN_LOSSES  # the config validates names without importing torch
 
 
 class PedestrianNet(nn.Module):
