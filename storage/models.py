@@ -80,6 +80,8 @@ class Job(Base):
     run: Mapped[int] = mapped_column(Integer, default=1)
     bundle_id: Mapped[str | None] = mapped_column(String(32), default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    # When the current run was queued: at creation, then at each restart (the reaper's pickup clock).
+    queued_at: Mapped[datetime | None] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(default=None)
     finished_at: Mapped[datetime | None] = mapped_column(default=None)
 

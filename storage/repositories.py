@@ -224,7 +224,7 @@ def restart_job(session: Session, job_id: str, run: int) -> bool:
     res = session.execute(
         update(Job)
         .where(Job.id == job_id, Job.run == run, Job.state.in_(("failed", "cancelled")))
-        .values(run=Job.run + 1, state="queued", reason=None, finished_at=None)
+        .values(run=Job.run + 1, state="queued", reason=None, finished_at=None, queued_at=utcnow())
     )
     return res.rowcount == 1
 
@@ -297,15 +297,15 @@ def fail_stale_stage(session: Session, stage_id: str, cutoff: datetime, reason: 
 
 
 def _stalled(cutoff: datetime):  # noqa: ANN202 - a SQL condition on Job
+    """No stage running, none finished since `cutoff`, and the run queued before it."""
     running = select(JobStage.id).where(JobStage.job_id == Job.id, JobStage.state == "running").exists()
-    last_finish = (select(func.max(JobStage.finished_at)).where(JobStage.job_id == Job.id)
-                   .correlate(Job).scalar_subquery())
-    last = func.coalesce(last_finish, Job.started_at, Job.created_at)
-    return Job.state.in_(("queued", "running")) & ~running & (last < cutoff)
+    recent = select(JobStage.id).where(JobStage.job_id == Job.id, JobStage.finished_at >= cutoff).exists()
+    queued = func.coalesce(Job.queued_at, Job.created_at)
+    return Job.state.in_(("queued", "running")) & ~running & ~recent & (queued < cutoff)
 
 
 def stalled_jobs(session: Session, cutoff: datetime) -> list[Job]:
-    """Queued or running jobs with no running stage whose last event (creation, start, or a stage
+    """Queued or running jobs with no running stage whose last event (being queued, or a stage
     finishing) is older than `cutoff`: nothing is working on them and nothing has for that long."""
     return list(session.scalars(select(Job).where(_stalled(cutoff))))
 

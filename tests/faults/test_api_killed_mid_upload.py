@@ -38,10 +38,12 @@ def test_a_killed_upload_leaves_no_row_and_its_spool_is_removed_at_the_next_star
     data = log.read_bytes()
     spool = home / "spool" / "uploads"
 
+    head = data + bytes(6 * 1024 * 1024)  # past the spool's 4 MiB write batch, so bytes reach the disk
+
     def slow_body():
-        yield data[: len(data) // 2]
+        yield head
         time.sleep(60)  # the server dies while waiting for the rest
-        yield data[len(data) // 2:]
+        yield data
 
     def upload():
         try:

@@ -25,7 +25,7 @@ def settings(test_home):
     return s
 
 
-def _job(stage_states, job_state="running", age_s=0.0, beat_age_s=None, attempts=1, run=1):
+def _job(stage_states, job_state="running", age_s=0.0, beat_age_s=None, attempts=1, run=1, queued_age_s=None):
     from storage.db import session_scope
     from storage.models import Area, Job, JobStage, utcnow
 
@@ -37,7 +37,8 @@ def _job(stage_states, job_state="running", age_s=0.0, beat_age_s=None, attempts
         s.flush()
         spec = {"train_log_ids": [], "eval_log_ids": [], "config": job_config(list(BASELINES), None).as_dict()}
         job = Job(area_id=area.id, state=job_state, spec=spec, run=run,
-                  created_at=now - timedelta(seconds=age_s), started_at=now - timedelta(seconds=age_s))
+                  created_at=now - timedelta(seconds=age_s), started_at=now - timedelta(seconds=age_s),
+                  queued_at=now - timedelta(seconds=age_s if queued_age_s is None else queued_age_s))
         for k, (name, state) in enumerate(stage_states):
             st = JobStage(name=name, position=k, state=state, attempts=attempts if state != "queued" else 0)
             if state in ("running", "succeeded"):
@@ -99,7 +100,13 @@ def test_a_job_whose_next_stage_never_started_is_restarted_after_the_pickup_time
     given_up = _job([("validate", "succeeded"), ("train", "queued")], age_s=900, run=3)
     waiting = _job([("validate", "succeeded"), ("train", "queued")], age_s=30)
     queued = _job([("validate", "queued")], job_state="queued", age_s=30)
+    # Restarted a moment ago: its finished stage is old, but the new run has only just been queued.
+    restarted = _job([("validate", "succeeded"), ("train", "queued")], job_state="queued", age_s=900,
+                     queued_age_s=5, run=2)
     reap_once(settings)
+    assert (_states(restarted)[0], _run(restarted)) == ("queued", 2)
+    reap_once(settings)  # the lost job, restarted by the first pass, is not reaped again at once
+    assert (_states(lost)[0], _run(lost)) == ("queued", 2)
     assert (_states(lost)[0], _run(lost)) == ("queued", 2)
     state, reason, stages = _states(given_up)
     assert state == "failed" and "no stage started for over 600 s" in reason and _run(given_up) == 3
