@@ -29,6 +29,8 @@ class MemorySampler(threading.Thread):
         pids = list(self.service.worker_pids)
         for root in self.service.worker_pids:
             pids += load_service.descendants(root)
+        if self.service.api_children_serve:
+            return pids  # the API's children are API processes, counted with the API
         return pids + load_service.descendants(self.service.api_pid)  # the embedded worker
 
     def run(self) -> None:
