@@ -8,14 +8,13 @@ the loser then loads the winner's key. The file is readable by its owner only.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 
 from core.bundles.signing import SigningKey
 from core.errors import BundleError
 from storage.settings import Settings, get_settings
+from storage.temp_files import create_secret_once
 
 
 def signature_blob_key(archive_key: str) -> str:
@@ -53,17 +52,4 @@ def _from_pem(pem: bytes) -> SigningKey:
 
 @lru_cache(maxsize=4)
 def _from_file(path: Path) -> SigningKey:
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".signing-key-", dir=path.parent)
-        try:
-            os.fchmod(fd, 0o600)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(SigningKey.generate().private_pem())
-            try:
-                os.link(tmp, path)
-            except FileExistsError:
-                pass  # another process published its key first: use that one
-        finally:
-            Path(tmp).unlink(missing_ok=True)
-    return SigningKey.from_pem(path.read_bytes())
+    return SigningKey.from_pem(create_secret_once(path, lambda: SigningKey.generate().private_pem()))

@@ -10,15 +10,14 @@ winner's secret. Readable by its owner only.
 
 from __future__ import annotations
 
-import os
 import secrets
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 
 from itsdangerous import BadSignature, URLSafeTimedSerializer
 
 from storage.settings import Settings
+from storage.temp_files import create_secret_once
 
 COOKIE = "fleetcast_dashboard"
 _SALT = "fleetcast-dashboard-session"
@@ -55,17 +54,4 @@ def _secret(settings: Settings) -> str:
 
 @lru_cache(maxsize=4)
 def _from_file(path: Path) -> str:
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".dashboard-secret-", dir=path.parent)
-        try:
-            os.fchmod(fd, 0o600)
-            with os.fdopen(fd, "w") as fh:
-                fh.write(secrets.token_urlsafe(48))
-            try:
-                os.link(tmp, path)
-            except FileExistsError:
-                pass  # another process published its secret first: use that one
-        finally:
-            Path(tmp).unlink(missing_ok=True)
-    return path.read_text().strip()
+    return create_secret_once(path, lambda: secrets.token_urlsafe(48).encode()).decode().strip()
