@@ -55,9 +55,10 @@ def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
 
 def _restart_or_leave(session, job_id: str, reason: str, may_restart: bool, settings: Settings) -> None:  # noqa: ANN001
     """Within its attempts a reaped job starts again from its unfinished stages, as a retry would; past
-    them it stays failed, with the reason."""
-    session.commit()
+    them it stays failed, with the reason. The failure and the restart commit together, so a client
+    following the job never sees it fail in between."""
     job = repo.job_by_id(session, job_id)
+    session.refresh(job)  # this transaction's own update failed it
     if not may_restart:
         log.warning("reaped job %s, attempts used up, left failed: %s", job_id, reason)
         return
