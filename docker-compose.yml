@@ -80,6 +80,11 @@ services:
   redis:
     image: redis:7
     restart: unless-stopped
+    # Queued stage messages survive a Redis restart; without this the reaper re-queues a job whose
+    # message was lost only after FLEETCAST_STAGE_PICKUP_TIMEOUT_S.
+    command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec"]
+    volumes:
+      - redis-data:/data
     healthcheck:
       test: ["CMD", "redis-cli", "ping"]
       interval: 5s
@@ -187,4 +192,5 @@ secrets:
 
 volumes:
   postgres-data:
+  redis-data:
   minio-data:
