@@ -17,7 +17,8 @@ PG_BIN = Path(os.environ.get("FLEETCAST_PG_BIN", "/usr/lib/postgresql/15/bin"))
 
 
 class PrivateRedis:
-    """redis-server without persistence, as the compose file runs it: a restart loses queued messages."""
+    """redis-server without persistence, the worst case (the compose file keeps an append-only file): a
+    restart loses every queued message."""
 
     def __init__(self, directory: Path) -> None:
         binary = shutil.which("redis-server")

@@ -1,6 +1,7 @@
 """Redis or Postgres restarts while a job runs: the job recovers or fails with a reason; it never
-hangs in `running`. Redis runs without persistence, as in the compose file, so a restart loses every
-queued message and chord counter; Postgres is stopped in `immediate` mode, a crash as clients see it."""
+hangs in `running`. Redis runs without persistence, the worst case (the compose file keeps an
+append-only file), so a restart loses every queued message and chord counter; Postgres is stopped in
+`immediate` mode, a crash as clients see it."""
 
 from __future__ import annotations
 
