@@ -29,6 +29,8 @@ class Fleet:
     key: str = ""
     api: subprocess.Popen | None = None
     workers: dict[str, subprocess.Popen] = field(default_factory=dict)
+    _client: FleetcastClient | None = field(default=None, repr=False)
+    _client_url: str = field(default="", repr=False)
 
     @classmethod
     def create(cls, tmp: Path, database_url: str, broker_url: str, **extra: str) -> Fleet:
@@ -71,9 +73,14 @@ class Fleet:
         proc.wait()
 
     def client(self) -> FleetcastClient:
-        return FleetcastClient(self.url, self.key)
+        # One client for the fleet's life: polling loops call this many times a second.
+        if self._client is None or self._client_url != self.url:
+            self._client, self._client_url = FleetcastClient(self.url, self.key), self.url
+        return self._client
 
     def stop_all(self) -> None:
+        if self._client is not None:
+            self._client.close()
         for proc in [*self.workers.values(), *([self.api] if self.api else [])]:
             stop(proc)
         self.workers.clear()
