@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import gc
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
 from fastapi import FastAPI
 
 from api.dashboard import install_dashboard
@@ -15,8 +19,19 @@ model bundles. Authenticate with `Authorization: Bearer <API key>`. Every error 
 `{"error", "message", "where"}`. Log and map formats: docs/log-format.md and docs/map-format.md."""
 
 
+@asynccontextmanager
+async def _lifespan(_app: FastAPI) -> AsyncIterator[None]:
+    # What the API loaded to start (routes, schemas, mappers: ~175k objects) lives as long as the
+    # process, yet every full garbage collection scans it again: ~90 ms holding the GIL, every few
+    # seconds while uploads and polls allocate, and that pause was the tail of status latency. Frozen,
+    # collections scan only what requests allocate.
+    gc.collect()
+    gc.freeze()
+    yield
+
+
 def create_app() -> FastAPI:
-    app = FastAPI(title="Fleetcast API", version="1", description=DESCRIPTION)
+    app = FastAPI(title="Fleetcast API", version="1", description=DESCRIPTION, lifespan=_lifespan)
     install_error_handlers(app)
     app.add_middleware(SecurityHeaders)
     app.add_middleware(RequestTimer)

@@ -49,28 +49,45 @@ class Principal:
             raise ApiError(403, "forbidden", f"a {self.role} key cannot do this; it needs role {' or '.join(roles)}")
 
 
-def get_principal(
+@dataclass(frozen=True, slots=True)
+class Credentials:
+    """What a request presents: its key (or None) and the client address the failed-auth limiter counts."""
+    token: str | None
+    address: str
+
+
+async def get_credentials(
     request: Request,
-    session: SessionDep,
-    settings: SettingsDep,
     authorization: Annotated[str | None, Header()] = None,
     x_api_key: Annotated[str | None, Header()] = None,
-) -> Principal:
+) -> Credentials:
+    # async: reading headers needs no thread, and hot paths authenticate inside their own one hop.
     token = x_api_key
     if authorization and authorization.lower().startswith("bearer "):
         token = authorization[7:].strip()
-    if not token:
+    return Credentials(token or None, request.client.host if request.client else "unknown")
+
+
+CredentialsDep = Annotated[Credentials, Depends(get_credentials)]
+
+
+def authenticate_request(session: Session, settings: Settings, credentials: Credentials) -> Principal:
+    if not credentials.token:
         raise ApiError(401, "unauthorized", "missing API key: send 'Authorization: Bearer <key>'")
-    address = request.client.host if request.client else "unknown"
+    address = credentials.address
     wait = LIMITER.retry_after(address, settings.auth_failures_per_minute)
     if wait is not None:
         raise ApiError(429, "too_many_failed_logins", f"too many invalid API keys from {address}; retry in {wait} s",
                        headers={"Retry-After": str(wait)})
-    row = authenticate(session, token)
+    row = authenticate(session, credentials.token)
     if row is None:
         LIMITER.failed(address)
         raise ApiError(401, "unauthorized", "invalid or revoked API key")
     return Principal(row.id, row.role, tuple(row.areas))
+
+
+def get_principal(session: SessionDep, settings: SettingsDep, credentials: CredentialsDep) -> Principal:
+    return authenticate_request(session, settings, credentials)
 
 
 PrincipalDep = Annotated[Principal, Depends(get_principal)]

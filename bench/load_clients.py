@@ -11,6 +11,7 @@ import threading
 import time
 from collections.abc import Iterator
 
+import aiohttp
 import httpx
 import numpy as np
 
@@ -84,21 +85,24 @@ def uploader_process(url: str, key: str, area: str, uploaders: int, size: int, s
     conn.send({"records": records, "cpu_s": usage.ru_utime + usage.ru_stime, "max_rss_bytes": usage.ru_maxrss * 1024})
 
 
-# Pollers: one event loop, one connection per poller.
+# Pollers: one event loop, one connection per poller. aiohttp, not httpx: on a machine shared with the
+# service, the measuring client's own CPU per request (about a third of httpx's) is time the pollers
+# would otherwise spend waiting for a core, and count as latency.
 
-async def _poller(client: httpx.AsyncClient, path: str, start_at: float, deadline: float, interval_s: float,
+async def _poller(session: aiohttp.ClientSession, path: str, start_at: float, deadline: float, interval_s: float,
                   offset_s: float, latencies: list[float], failures: list[str]) -> None:
     await asyncio.sleep(max(0.0, start_at + offset_s - time.monotonic()))
     while time.monotonic() < deadline:
         t0 = time.perf_counter()
         try:
-            r = await client.get(path)
-        except httpx.HTTPError as e:
+            async with session.get(path) as r:
+                body = await r.read()
+        except (TimeoutError, aiohttp.ClientError) as e:
             failures.append(f"{type(e).__name__}: {e}")
             continue
         latencies.append(time.perf_counter() - t0)
-        if r.status_code != 200:
-            failures.append(f"HTTP {r.status_code}: {r.text[:200]}")
+        if r.status != 200:
+            failures.append(f"HTTP {r.status}: {body[:200].decode(errors='replace')}")
         if interval_s:
             await asyncio.sleep(interval_s)
 
@@ -119,11 +123,11 @@ async def poll_phase(url: str, key: str, job_id: str, pollers: int, start_at: fl
     lags: list[float] = []
     deadline = start_at + seconds
     rng = random.Random(0)  # staggered starts, so the pollers do not fire in lockstep
-    limits = httpx.Limits(max_connections=pollers, max_keepalive_connections=pollers)
-    async with httpx.AsyncClient(base_url=url, headers={"Authorization": f"Bearer {key}"}, limits=limits,
-                                 timeout=httpx.Timeout(60.0)) as client:
+    connector = aiohttp.TCPConnector(limit=pollers, limit_per_host=pollers)
+    async with aiohttp.ClientSession(base_url=url, headers={"Authorization": f"Bearer {key}"}, connector=connector,
+                                     timeout=aiohttp.ClientTimeout(total=60.0)) as session:
         await asyncio.gather(
             _loop_lag(start_at, deadline, lags),
-            *(_poller(client, f"/v1/jobs/{job_id}", start_at, deadline, interval_s,
+            *(_poller(session, f"/v1/jobs/{job_id}", start_at, deadline, interval_s,
                       rng.uniform(0.0, interval_s), latencies, failures) for _ in range(pollers)))
     return {"latencies_s": latencies, "failures": failures, "loop_lag_s": lags}

@@ -10,7 +10,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import SecretStr, model_validator
+from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -33,6 +33,10 @@ class Settings(BaseSettings):
     s3_secret_access_key: str | None = None
 
     max_upload_bytes: int = 4 * 1024**3
+    # Upload bytes one API process reads per second, all uploads together (api/services/ingest_limit.py),
+    # so streaming bodies leave it CPU for status reads; 125 MB/s is what a 1 Gbit/s link carries.
+    # Scale ingest with --api-processes or more replicas; 0 turns the limit off.
+    ingest_mb_per_s: float = Field(125.0, ge=0)
     # Invalid API keys one client address may send per minute before its keyed requests get 429
     # (api/auth_limits.py); 0 turns the limit off.
     auth_failures_per_minute: int = 20

@@ -3,13 +3,25 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
+from fastapi.concurrency import run_in_threadpool
 
-from api.deps import Principal, PrincipalDep, SessionDep, SettingsDep, visible_area
+from api.deps import (
+    Credentials,
+    CredentialsDep,
+    Principal,
+    PrincipalDep,
+    SessionDep,
+    SettingsDep,
+    authenticate_request,
+    visible_area,
+)
 from api.errors import not_found
 from api.schemas import JobCreate, JobPublic
 from api.services import jobs as service
 from storage import repositories as repo
+from storage.db import session_scope
 from storage.models import Job
+from storage.settings import Settings
 
 area_router = APIRouter(prefix="/v1/areas/{area}/jobs", tags=["jobs"])
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
@@ -40,9 +52,18 @@ def _visible_job(session, principal: Principal, job_id: str) -> tuple[Job, str]:
 
 
 @router.get("/{job_id}", response_model=JobPublic)
-def get_job(job_id: str, session: SessionDep, principal: PrincipalDep) -> JobPublic:
-    job, area_name = _visible_job(session, principal, job_id)
-    return service.job_public(job, area_name)
+async def get_job(job_id: str, credentials: CredentialsDep, settings: SettingsDep) -> JobPublic:
+    # Status polls are the API's most frequent request (every client following a job, every 0.5 s).
+    # Session, key check, read and serialisation share one threadpool hop instead of five, so a poll
+    # waits for a thread once, which is what keeps it fast while uploads keep the process busy.
+    return await run_in_threadpool(_read_job, credentials, settings, job_id)
+
+
+def _read_job(credentials: Credentials, settings: Settings, job_id: str) -> JobPublic:
+    with session_scope() as session:
+        principal = authenticate_request(session, settings, credentials)
+        job, area_name = _visible_job(session, principal, job_id)
+        return service.job_public(job, area_name)
 
 
 @router.post("/{job_id}/cancel", response_model=JobPublic)

@@ -7,14 +7,24 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from api.deps import Principal, PrincipalDep, SessionDep, SettingsDep, visible_area
+from api.deps import (
+    Credentials,
+    CredentialsDep,
+    PrincipalDep,
+    SessionDep,
+    SettingsDep,
+    authenticate_request,
+    visible_area,
+)
 from api.errors import ApiError, not_found
 from api.schemas import LogPublic
+from api.services.ingest_limit import ingest_limiter
 from api.services.logs import register_log
 from api.services.uploads import spool_upload
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import DriveLogRecord
+from storage.settings import Settings
 
 router = APIRouter(prefix="/v1/areas/{area}/logs", tags=["logs"])
 
@@ -24,7 +34,7 @@ router = APIRouter(prefix="/v1/areas/{area}/logs", tags=["logs"])
                         413: {"description": "Larger than the configured maximum"}},
              openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}, "required": True}})
 async def upload_log(
-    area: str, request: Request, response: Response, principal: PrincipalDep, settings: SettingsDep,
+    area: str, request: Request, response: Response, credentials: CredentialsDep, settings: SettingsDep,
     filename: Annotated[str, Query(max_length=255)] = "",
     obstacles_topic: Annotated[str | None, Query(max_length=255)] = None,
     pose_topic: Annotated[str | None, Query(max_length=255)] = None,
@@ -34,14 +44,16 @@ async def upload_log(
 ) -> DriveLogRecord:
     """Upload one MCAP drive log as the raw request body. It is validated asynchronously: poll the log
     until its status is `valid` or `rejected` (with the reason)."""
-    principal.require("admin", "uploader")
-    area_id, topics = await run_in_threadpool(_area_and_topics, principal, area)
+    # The key is checked in the same thread hop as the area, and no database session stays open while
+    # the body streams: five long uploads must not hold five pooled connections that polls wait for.
+    area_id, topics = await run_in_threadpool(_area_and_topics, credentials, settings, area)
     if content_length is not None and content_length > settings.max_upload_bytes:
         raise ApiError(413, "too_large", f"upload of {content_length} bytes exceeds the maximum of "
                                          f"{settings.max_upload_bytes} bytes")
     overrides = {"obstacles": obstacles_topic, "pose": pose_topic, "plan": plan_topic, "metadata": metadata_topic}
     topics.update({k: v for k, v in overrides.items() if v})
-    path, sha, size = await spool_upload(request.stream(), settings.home_dir, settings.max_upload_bytes)
+    path, sha, size = await spool_upload(request.stream(), settings.home_dir, settings.max_upload_bytes,
+                                         ingest_limiter(settings.ingest_mb_per_s))
     try:
         row, created = await run_in_threadpool(register_log, area_id, path, sha, size, filename, topics)
     finally:
@@ -51,8 +63,10 @@ async def upload_log(
     return row
 
 
-def _area_and_topics(principal: Principal, area: str) -> tuple[str, dict[str, str]]:
+def _area_and_topics(credentials: Credentials, settings: Settings, area: str) -> tuple[str, dict[str, str]]:
     with session_scope() as s:
+        principal = authenticate_request(s, settings, credentials)
+        principal.require("admin", "uploader")
         row = visible_area(s, principal, area)
         return row.id, dict(row.topics or {})
 
