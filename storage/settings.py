@@ -33,9 +33,9 @@ class Settings(BaseSettings):
     s3_secret_access_key: str | None = None
 
     max_upload_bytes: int = 4 * 1024**3
-    # Upload bytes one API process reads per second, all uploads together (api/services/ingest_limit.py),
-    # so streaming bodies leave it CPU for status reads; 125 MB/s is what a 1 Gbit/s link carries.
-    # Scale ingest with --api-processes or more replicas; 0 turns the limit off.
+    # Upload bytes one `fleetcast serve` reads per second, all uploads together (api/services/ingest_limit.py),
+    # so streaming bodies leave CPU for status reads; 125 MB/s is what a 1 Gbit/s link carries. Its
+    # --api-processes share it evenly; more API hosts add theirs. 0 turns the limit off.
     ingest_mb_per_s: float = Field(125.0, ge=0)
     # Invalid API keys one client address may send per minute before its keyed requests get 429
     # (api/auth_limits.py); 0 turns the limit off.

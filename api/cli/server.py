@@ -108,6 +108,7 @@ def serve(
         from storage.logging_setup import configure_logging
 
         configure_logging(settings.log_format)
+        os.environ.update(ingest_share_env(settings.ingest_mb_per_s, api_processes))
         # log_config=None keeps the handler above: uvicorn's own loggers propagate to it.
         uvicorn.run("api.app:app", host=host, port=port, log_level="warning", log_config=None,
                     workers=api_processes)
@@ -115,6 +116,12 @@ def serve(
         reaper.stop()
         if proc is not None:
             _stop_worker(proc)
+
+
+def ingest_share_env(mb_per_s: float, api_processes: int) -> dict[str, str]:
+    """The ingest budget is the host's: each of its API processes (which read the environment) gets an
+    even share."""
+    return {} if api_processes <= 1 else {"FLEETCAST_INGEST_MB_PER_S": repr(mb_per_s / api_processes)}
 
 
 def _stop_worker(proc: subprocess.Popen) -> None:

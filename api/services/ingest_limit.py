@@ -1,5 +1,6 @@
 """The ingest budget of one API process: every upload body it reads, together, at most
-`FLEETCAST_INGEST_MB_PER_S` (MB = 10^6 bytes; 0 turns it off).
+`FLEETCAST_INGEST_MB_PER_S` (MB = 10^6 bytes; 0 turns it off). `fleetcast serve --api-processes N`
+gives each of its processes 1/N of the setting, so the setting is the host's.
 
 Unbounded, a handful of uploads over a fast link take all the CPU a process can get (receiving,
 hashing and writing bodies), and every status poll then waits for a core: measured on 2 cores, 280 MB/s

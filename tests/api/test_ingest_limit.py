@@ -61,6 +61,16 @@ def test_zero_turns_the_limit_off_and_negative_is_refused() -> None:
         IngestLimiter(-1.0)
 
 
+def test_serve_splits_the_host_budget_among_its_processes() -> None:
+    from api.cli.server import ingest_share_env
+    from storage.settings import Settings
+
+    assert ingest_share_env(125.0, 1) == {}
+    env = ingest_share_env(125.0, 2)
+    assert env == {"FLEETCAST_INGEST_MB_PER_S": "62.5"}
+    assert Settings(_env_file=None, **{"ingest_mb_per_s": env["FLEETCAST_INGEST_MB_PER_S"]}).ingest_mb_per_s == 62.5
+
+
 def test_one_limiter_per_rate_in_a_process() -> None:
     assert ingest_limiter(125.0) is ingest_limiter(125.0)
     assert ingest_limiter(125.0) is not ingest_limiter(50.0)
