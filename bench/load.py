@@ -2,15 +2,16 @@
 
     .venv/bin/python bench/load.py --backend embedded|production [--seconds 60] [--pollers 50]
         [--uploads 5] [--upload-mb 200] [--poll-interval-s 0.5] [--once] [--upload-rate-mb-s 0]
-        [--tmp DIR] [--json OUT.json]
+        [--ingest-mb-per-s R] [--tmp DIR] [--json OUT.json]
 
 For `--seconds`, `--pollers` clients poll `GET /v1/jobs/{id}` (a finished two-log `validate` job set
 up first) and `--uploads` clients each stream `--upload-mb` MB bodies to `POST /v1/areas/{area}/logs`,
 starting a new body with a new seed until the time is up (or exactly one each with `--once`), as
-fast as they can unless `--upload-rate-mb-s` paces them. A poller waits `--poll-interval-s` after
-each answer, as `FleetcastClient.follow_job` does; 0 polls back to back. The bodies are seeded
-random bytes made chunk by chunk, so neither side holds one whole; they are not MCAP, so the worker
-rejects each on its first 8 bytes (a cheap read, no decode).
+fast as they can unless `--upload-rate-mb-s` paces them; the service reads them at most at its ingest
+budget (`FLEETCAST_INGEST_MB_PER_S`, 125 MB/s unless `--ingest-mb-per-s` sets it). A poller waits
+`--poll-interval-s` after each answer, as `FleetcastClient.follow_job` does; 0 polls back to back.
+The bodies are seeded random bytes made chunk by chunk, so neither side holds one whole; they are not
+MCAP, so the worker rejects each on its first 8 bytes (a cheap read, no decode).
 
 Reported: poll latency p50/p99 as the client sees it (and the server's own histogram from /metrics),
 total upload throughput (bytes / wall time from the first upload's start to the last one's end),
@@ -49,7 +50,8 @@ def run(args: argparse.Namespace) -> dict:
     size = int(args.upload_mb * MB)
     with tempfile.TemporaryDirectory(prefix="fleetcast-load-", dir=args.tmp) as tmp_name:
         tmp = Path(tmp_name)
-        with load_service.start(args.backend, tmp, args.api_processes) as service, httpx.Client(
+        settings = {} if args.ingest_mb_per_s is None else {"FLEETCAST_INGEST_MB_PER_S": str(args.ingest_mb_per_s)}
+        with load_service.start(args.backend, tmp, args.api_processes, settings) as service, httpx.Client(
                 base_url=service.url, headers={"Authorization": f"Bearer {service.key}"}, timeout=120) as client:
             setup = prepare(client, tmp)
             hist_before = job_histogram(client)
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> dict:
         "service": service.description,
         "config": {"seconds": args.seconds, "pollers": args.pollers, "poll_interval_s": args.poll_interval_s,
                    "uploads": args.uploads, "upload_mb": args.upload_mb, "once": args.once,
-                   "upload_rate_mb_s": args.upload_rate_mb_s,
+                   "upload_rate_mb_s": args.upload_rate_mb_s, "ingest_mb_per_s": args.ingest_mb_per_s,
                    "polled": f"GET /v1/jobs/{{id}} of a finished validate job ({setup['job_state']})"},
         "poll": {
             "requests": len(lat), "failures": len(polled["failures"]), "failure_examples": polled["failures"][:5],
@@ -157,6 +159,8 @@ def main() -> None:
     parser.add_argument("--once", action="store_true", help="One body per uploader instead of repeating")
     parser.add_argument("--upload-rate-mb-s", type=float, default=0.0,
                         help="Pace the uploaders to this total rate (0: as fast as they can)")
+    parser.add_argument("--ingest-mb-per-s", type=float, default=None,
+                        help="The service's FLEETCAST_INGEST_MB_PER_S (default: the product default, 125; 0: off)")
     parser.add_argument("--tmp", type=Path, default=None, help="Where the service's home goes (default: the "
                         "system temporary directory)")
     parser.add_argument("--json", type=Path, default=None, help="Also write the result as JSON")

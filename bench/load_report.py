@@ -9,6 +9,9 @@ def summary(result: dict) -> str:
     p, u, m, c, t = result["poll"], result["upload"], result["memory"], result["cpu_s"], result["targets"]
     cfg = result["config"]
     pace = f"paced to {cfg['upload_rate_mb_s']:g} MB/s in all" if cfg["upload_rate_mb_s"] else "unpaced"
+    budget = cfg.get("ingest_mb_per_s")
+    pace += "; service ingest budget " + ("default (125 MB/s)" if budget is None else
+                                          "off" if budget == 0 else f"{budget:g} MB/s")
 
     def mark(ok: bool) -> str:
         return "met" if ok else "MISSED"

@@ -52,8 +52,9 @@ class Service:
         return [self.api_pid, *(descendants(self.api_pid) if self.api_children_serve else [])]
 
 
-def _env(home: Path) -> dict[str, str]:
+def _env(home: Path, settings: dict[str, str] | None = None) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
+    env.update(settings or {})
     env["FLEETCAST_HOME_DIR"] = str(home)
     env["FLEETCAST_LOG_FORMAT"] = "text"
     return env
@@ -91,11 +92,11 @@ def _wait_ready(url: str, proc: subprocess.Popen, log: Path, timeout_s: float = 
 
 
 @contextmanager
-def embedded(tmp: Path) -> Iterator[Service]:
+def embedded(tmp: Path, settings: dict[str, str] | None = None) -> Iterator[Service]:
     home = tmp / "home"
     port = free_port()
     log = tmp / "serve.log"
-    proc = _spawn([*CLI, "serve", "--port", str(port)], _env(home), log)
+    proc = _spawn([*CLI, "serve", "--port", str(port)], _env(home, settings), log)
     try:
         url = f"http://127.0.0.1:{port}"
         _wait_ready(url, proc, log)
@@ -112,7 +113,7 @@ def embedded(tmp: Path) -> Iterator[Service]:
 
 
 @contextmanager
-def production(tmp: Path, api_processes: int = 1) -> Iterator[Service]:
+def production(tmp: Path, api_processes: int = 1, settings: dict[str, str] | None = None) -> Iterator[Service]:
     import redis
     import sqlalchemy as sa
 
@@ -130,7 +131,7 @@ def production(tmp: Path, api_processes: int = 1) -> Iterator[Service]:
         c.execute(sa.text(f'CREATE DATABASE "{db}"'))
     broker.flushdb()
     home = tmp / "home"
-    env = _env(home)
+    env = _env(home, settings)
     env.update({
         "FLEETCAST_DATABASE_URL": f"postgresql+psycopg2://postgres@127.0.0.1:5432/{db}",
         "FLEETCAST_BROKER_URL": f"{REDIS_URL}/{REDIS_DB}",
@@ -166,8 +167,10 @@ def production(tmp: Path, api_processes: int = 1) -> Iterator[Service]:
         broker.close()
 
 
-def start(backend: str, tmp: Path, api_processes: int = 1):  # noqa: ANN201 - a context manager of Service
-    return embedded(tmp) if backend == "embedded" else production(tmp, api_processes)
+def start(backend: str, tmp: Path, api_processes: int = 1,  # noqa: ANN201 - a context manager of Service
+          settings: dict[str, str] | None = None):
+    """`settings`: FLEETCAST_* variables for the service (the bench's own environment's are dropped)."""
+    return embedded(tmp, settings) if backend == "embedded" else production(tmp, api_processes, settings)
 
 
 # Process trees, from /proc.
