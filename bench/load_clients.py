@@ -86,8 +86,8 @@ def uploader_process(url: str, key: str, area: str, uploaders: int, size: int, s
 
 
 # Pollers: one event loop, one connection per poller. aiohttp, not httpx: on a machine shared with the
-# service, the measuring client's own CPU per request (about a third of httpx's) is time the pollers
-# would otherwise spend waiting for a core, and count as latency.
+# service, the measuring client's own CPU per request is latency it adds to what it measures; httpx
+# cost about 2.5 ms a request here, and with aiohttp the pollers' loop lag p99 fell from 25-60 to 5-9 ms.
 
 async def _poller(session: aiohttp.ClientSession, path: str, start_at: float, deadline: float, interval_s: float,
                   offset_s: float, latencies: list[float], failures: list[str]) -> None:

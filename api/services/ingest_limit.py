@@ -3,8 +3,8 @@
 gives each of its processes 1/N of the setting, so the setting is the host's.
 
 Unbounded, a handful of uploads over a fast link take all the CPU a process can get (receiving,
-hashing and writing bodies), and every status poll then waits for a core: measured on 2 cores, 280 MB/s
-of uploads put poll p99 at 0.5-0.8 s. Capped, an upload only reads its socket more slowly; TCP flow
+hashing and writing bodies), and every status poll then waits for a core: measured on 2 cores, 190-280 MB/s
+of uploads put poll p99 at 0.4-0.8 s (docs/benchmarks.md). Capped, an upload only reads its socket more slowly; TCP flow
 control slows the sender, nothing is buffered, and the process keeps CPU for other requests.
 
 A token bucket shared by the process's uploads: each chunk takes its size in tokens and, once the
