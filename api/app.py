@@ -8,7 +8,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from api.dashboard import install_dashboard
+from api.dashboard.install import install_dashboard
 from api.errors import install_error_handlers
 from api.metrics import RequestTimer
 from api.routers import areas, bundles, health, jobs, logs, maps, metrics

@@ -1,4 +1,5 @@
-"""The blob store: a local directory or an S3-compatible bucket behind one interface.
+"""The blob store of the settings' backend (get_blob_store), and its local-directory implementation.
+The interface and its errors are in storage/blob_store.py; the S3 one in storage/blobs_s3.py.
 
 Writes are atomic: a writer fills a temporary file and publishes it only when the block exits cleanly,
 so a reader never sees half an artifact and a crashed task leaves nothing behind under the real key.
@@ -12,45 +13,10 @@ import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import BinaryIO, Protocol
+from typing import BinaryIO
 
-from core.errors import FleetcastError
+from storage.blob_store import BlobNotFound, BlobStore, StorageError, check_key
 from storage.temp_files import owned_tempfile, remove_orphans
-
-
-class StorageError(FleetcastError):
-    """The blob store failed (disk full, S3 error); `where` names the key and backend."""
-
-    kind = "storage_error"
-
-
-class BlobNotFound(StorageError):
-    """A key that should exist does not: lost data, never worth retrying."""
-
-    kind = "blob_not_found"
-
-
-def check_key(key: str) -> str:
-    # Keys are built by the service from ids and hashes; refuse anything that could escape the root.
-    parts = key.split("/")
-    if not key or key.startswith("/") or any(p in ("", ".", "..") for p in parts) or "\\" in key:
-        raise StorageError("invalid blob key", key=key)
-    return key
-
-
-class BlobStore(Protocol):
-    def exists(self, key: str) -> bool: ...
-    def size(self, key: str) -> int: ...
-    def put_file(self, key: str, path: Path, consume: bool = False) -> None: ...
-    def put_bytes(self, key: str, data: bytes) -> None: ...
-    def get_bytes(self, key: str) -> bytes: ...
-    def delete(self, key: str) -> None: ...
-    def list(self, prefix: str) -> list[str]: ...
-    def ping(self) -> None: ...
-    def open_read(self, key: str) -> BinaryIO: ...
-    def local_copy(self, key: str) -> Iterator[Path]: ...
-    def writer(self, key: str) -> Iterator[BinaryIO]: ...
-    def clean_temporaries(self, older_than_s: float = 3600.0) -> int: ...
 
 
 class LocalBlobStore:

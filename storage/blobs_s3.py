@@ -10,7 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
-from storage.blobs import StorageError, check_key
+from storage.blob_store import StorageError, check_key
 from storage.temp_files import owned_tempfile, remove_orphans
 
 

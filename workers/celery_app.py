@@ -61,14 +61,6 @@ def _configure_logging(loglevel: str | int | None = None, **_: object) -> None:
     configure_logging(get_settings().log_format, loglevel or "INFO")
 
 
-@signals.worker_ready.connect
-def _remove_dead_temporaries(**_: object) -> None:
-    # A worker killed mid-write on this host left its temporary files; they are named by their owner.
-    from workers.reaper import clean_temporaries
-
-    clean_temporaries(get_settings())
-
-
 @signals.task_prerun.connect
 def _bind_log_context(task_id: str | None = None, task=None, args=None, kwargs=None, **_: object) -> None:  # noqa: ANN001
     """Every record a task logs carries its job, stage and log ids, taken from its own arguments."""

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 from core import __version__ as code_version
-from core.evaluation.samples import sample_document
+from core.pipeline.samples import sample_document
 from core.labels.lane_geometry import lane_geometry
 from core.logs.tracks import tracks_from_log
 from core.models.base import PredictionModel, TrainingData
@@ -150,7 +150,7 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
 
 def _samples(ctx: StageContext, models: dict[str, PredictionModel], tuned: dict[str, Any], data: TrainingData,
              eval_logs: Callable[[], list]) -> dict[str, Any]:
-    """A few held-out windows drawn for the report page (core/evaluation/samples.py)."""
+    """A few held-out windows drawn for the report page (core/pipeline/samples.py)."""
     amap = area_map(ctx)
     if amap is None:
         return sample_document(ctx.cfg, models, data, None, RASTER_CONFIG)

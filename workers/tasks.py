@@ -6,7 +6,7 @@ from __future__ import annotations
 import logging
 import time
 
-from celery import Task
+from celery import Task, signals
 from celery.exceptions import Ignore, SoftTimeLimitExceeded
 
 from core.errors import ConfigError, FleetcastError, LogRejected
@@ -21,11 +21,18 @@ from workers.heartbeat import heartbeat
 from workers.model_stages import STAGE_FUNCTIONS as MODEL_STAGE_FUNCTIONS
 from workers.package import stage_package
 from workers.progress import JobCancelled
+from workers.reaper import clean_temporaries
 from workers.stages import PER_LOG_STAGES, STAGE_FUNCTIONS, load_context, run_log_part
 
 log = logging.getLogger("fleetcast.workers")
 
 ALL_STAGE_FUNCTIONS = {**STAGE_FUNCTIONS, **MODEL_STAGE_FUNCTIONS, "package": stage_package}
+
+
+@signals.worker_ready.connect
+def _remove_dead_temporaries(**_: object) -> None:
+    # A worker killed mid-write on this host left its temporary files; they are named by their owner.
+    clean_temporaries(get_settings())
 
 
 @celery_app.task(name="fleetcast.validate_log", bind=True, acks_late=True, reject_on_worker_lost=True,

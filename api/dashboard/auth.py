@@ -9,7 +9,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session
 
-from api.dashboard import session as tokens
+import api.dashboard.session as tokens
 from api.deps import Principal, SessionDep, SettingsDep
 from storage import repositories as repo
 from storage.models import ApiKey, Area, Bundle, Job

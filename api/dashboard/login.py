@@ -12,8 +12,8 @@ from typing import Annotated
 from fastapi import APIRouter, Form, Request
 from fastapi.responses import RedirectResponse, Response
 
+import api.dashboard.session as tokens
 from api.auth_limits import LIMITER
-from api.dashboard import session as tokens
 from api.dashboard.auth import DASHBOARD_ROLES, PageError
 from api.dashboard.templating import page
 from api.deps import SessionDep, SettingsDep

@@ -7,7 +7,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse, Response
 
-from api.dashboard import report_view, views
+import api.dashboard.report_view as report_view
+import api.dashboard.views as views
 from api.dashboard.auth import JsonViewerDep, PageError, ViewerDep, visible_area, visible_bundle, visible_job
 from api.dashboard.templating import page
 from api.deps import SessionDep

@@ -1,4 +1,4 @@
-"""One sample prediction drawn over its semantic-map raster (core/evaluation/samples.py): the history,
+"""One sample prediction drawn over its semantic-map raster (core/pipeline/samples.py): the history,
 the ground-truth future, each model's predicted trajectory with 1σ and 2σ ellipses of its covariance
 every second, and the generator's top-k trajectories, faded by probability.
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.pipeline.checks import number, numbers
+from core.checks import number, numbers
 
 TYPE_NAMES = {0: "vehicle", 1: "pedestrian", 2: "bicycle", 3: "unknown"}
 

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from core.pipeline.checks import number
+from core.checks import number
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,11 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.checks import number
 from core.features.sampling import sample_track
 from core.features.table import FeatureTable, per_track_table
-from core.pipeline.checks import number
-
-TYPE_CODES = {"vehicle": 0, "pedestrian": 1, "bicycle": 2, "unknown": 3}
+from core.logs.contract import TYPE_CODES
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.checks import number
 from core.features.annotate import type_code
 from core.features.sampling import sample_track
 from core.features.table import FeatureTable, per_track_table
-from core.pipeline.checks import number
 
 
 @dataclass(frozen=True, slots=True)

@@ -16,10 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from core.features.annotate import TYPE_CODES, type_code
+from core.checks import number
+from core.features.annotate import type_code
 from core.features.sampling import sample_track
 from core.features.table import FeatureTable, per_track_table
-from core.pipeline.checks import number
+from core.logs.contract import TYPE_CODES
 
 NO_NEIGHBOUR = -1  # neighbour_type where a slot holds nobody
 
@@ -49,7 +50,7 @@ def extract_pedestrian_neighbourhood(
       with the current one last, in metres in the target's frame (x ahead, y left). Relative positions
       stay within a few hundred metres, where float32 is exact to well under a millimetre;
     - neighbour_valid (N, K, H) bool: where a position exists (zeros elsewhere);
-    - neighbour_type (N, K) int8: core.features.annotate.TYPE_CODES, NO_NEIGHBOUR for an empty slot.
+    - neighbour_type (N, K) int8: core.logs.contract.TYPE_CODES, NO_NEIGHBOUR for an empty slot.
     Distance ties go to the smaller track id.
     """
     k, h = config.neighbours, config.history_steps

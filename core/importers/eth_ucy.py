@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from core.checks import number
 from core.errors import ConfigError, ImportDataError
 from core.logs.contract import DriveLog, LogMetadata, Obstacle, ObstacleType, PerceptionFrame
 from core.logs.validate import DEFAULT_TOPICS, validate_log
 from core.logs.writer import write_log
-from core.pipeline.checks import number
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,7 +36,7 @@ class TrackBatch:
     vy: np.ndarray
     length: np.ndarray
     width: np.ndarray
-    type_code: np.ndarray  # (N,) int8, core.features.annotate.TYPE_CODES
+    type_code: np.ndarray  # (N,) int8, core.logs.contract.TYPE_CODES
     pedestrian: np.ndarray  # (N,) bool
     segment: np.ndarray  # (N,) int64: rows of one track with no gap over max_gap_s between them
     future_xy: np.ndarray  # (N, H + 1, 2) positions at t, t + step, ..., t + horizon

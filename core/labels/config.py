@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from core.pipeline.checks import number
+from core.checks import number
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,9 +6,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from core.features.annotate import TYPE_CODES
 from core.features.table import FeatureTable
 from core.labels.classes import N_SECTORS, Behaviour, Priority, Scenario, Special
+from core.logs.contract import TYPE_CODES
 
 _MOVING_MPS = 1.0  # "moving" for the lane-assignment share: faster than walking pace
 

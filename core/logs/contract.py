@@ -13,6 +13,13 @@ class ObstacleType(StrEnum):
     UNKNOWN = "unknown"
 
 
+# The integer code of each type in feature tables, rasters and model inputs. Stored in feature tables
+# and bundles: append new types, never renumber. Keys are the type names, so an ObstacleType (a str)
+# looks its code up directly.
+TYPE_CODES: dict[str, int] = {"vehicle": 0, "pedestrian": 1, "bicycle": 2, "unknown": 3}
+assert tuple(TYPE_CODES) == tuple(t.value for t in ObstacleType)
+
+
 @dataclass(frozen=True, slots=True)
 class Topics:
     """Channel topics of a log; configurable per upload or per area."""

@@ -8,8 +8,8 @@ from itertools import groupby
 
 import numpy as np
 
-from core.logs.columnar.store import OBSTACLE_TYPES, TYPE_CODE, ObstacleColumns, unbuilt_source
-from core.logs.contract import DriveLog, ObstacleType, PerceptionFrame
+from core.logs.columnar.store import OBSTACLE_TYPES, ObstacleColumns, unbuilt_source
+from core.logs.contract import TYPE_CODES, DriveLog, ObstacleType, PerceptionFrame
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,7 +86,7 @@ def _from_objects(frames: Sequence[PerceptionFrame]) -> _Samples:
                       dtype=np.float64).reshape(len(obstacles), 7).T
     return _Samples(
         [o.track_id for o in obstacles],
-        np.array([TYPE_CODE[o.type] for o in obstacles], dtype=np.int64),
+        np.array([TYPE_CODES[o.type] for o in obstacles], dtype=np.int64),
         values,
         np.repeat(np.array([f.timestamp_ns for f in frames], dtype=np.int64), [len(f.obstacles) for f in frames]),
     )

@@ -7,9 +7,9 @@ from typing import Any, Literal
 
 import numpy as np
 
+from core.checks import number
 from core.errors import ConfigError
 from core.models.base import OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
-from core.pipeline.checks import number
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from core.checks import number
 from core.models.base import OutputKind, PredictionModel, TrainingData, TrajectoryPrediction
-from core.pipeline.checks import number
 
 
 @dataclass(frozen=True, slots=True)

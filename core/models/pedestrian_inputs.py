@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.features.annotate import TYPE_CODES
 from core.features.pedestrian import NO_NEIGHBOUR
+from core.logs.contract import TYPE_CODES
 from core.models.inputs import POSITION_SCALE_M
 
 _TYPE_NAMES = [name for name, _ in sorted(TYPE_CODES.items(), key=lambda kv: kv[1])]

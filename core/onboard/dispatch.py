@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from core.errors import BundleError, ConfigError
-from core.features.annotate import TYPE_CODES
 from core.labels.classes import Priority
+from core.logs.contract import TYPE_CODES
 
 # What the runtime can run as an obstacle's trajectory (the exit and lane-sequence models are priors).
 RUNNABLE = ("semantic_lstm_uncertainty", "semantic_lstm", "lstm", "generation", "pedestrian", "kalman",

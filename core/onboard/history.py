@@ -19,12 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.checks import number
 from core.errors import FleetcastError
 from core.features.history import HistoryConfig, current_history
 from core.features.table import FeatureTable
 from core.logs.contract import ObstacleType, PerceptionFrame
 from core.logs.tracks import Track
-from core.pipeline.checks import number
 
 _TYPE_ORDER = {t: i for i, t in enumerate(ObstacleType)}
 

@@ -24,13 +24,12 @@ import numpy as np
 
 from core.bundles.archive import read_verified_bundle
 from core.errors import BundleError
-from core.features.annotate import TYPE_CODES
 from core.features.history import HistoryConfig, current_history
 from core.features.pedestrian import PedestrianNeighbourhoodConfig, current_pedestrian_neighbourhood
 from core.labels.classes import Priority
 from core.labels.config import LabelConfig
 from core.labels.lane_geometry import LaneGeometry, lane_geometry
-from core.logs.contract import DriveLog, EgoPose, PerceptionFrame, PlannedTrajectory
+from core.logs.contract import TYPE_CODES, DriveLog, EgoPose, PerceptionFrame, PlannedTrajectory
 from core.logs.tracks import Track
 from core.onboard.dispatch import DispatchConfig, role_of
 from core.onboard.history import BufferConfig, ObstacleBuffers

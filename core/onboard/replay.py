@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from core.evaluation.metrics import EvaluationConfig, evaluate_predictions, select_windows
-from core.features.annotate import TYPE_CODES, AnnotateConfig, annotate_tracks
-from core.logs.contract import DriveLog, EgoPose, PlannedTrajectory
+from core.features.annotate import AnnotateConfig, annotate_tracks
+from core.logs.contract import TYPE_CODES, DriveLog, EgoPose, PlannedTrajectory
 from core.logs.tracks import tracks_from_log
 from core.onboard.predictor import VEHICLE, ObstaclePrediction, Predictor
 from core.onboard.rows import stack_rows

@@ -16,10 +16,11 @@ import dataclasses
 import numpy as np
 
 from core.errors import BundleError
-from core.features.annotate import TYPE_CODES
 from core.labels.lane_geometry import LaneGeometry
+from core.logs.contract import TYPE_CODES
 from core.models.candidate_inputs import exit_inputs, history_window, lane_sequence_inputs
 from core.models.extension import extend
+from core.models.onnx_session import ort_session
 from core.models.inputs import (
     current_pose,
     gaussian_covariances,
@@ -42,20 +43,6 @@ from core.trajectory.state import states_from_history
 HORIZON_STEPS = 80  # 8 s at 0.1 s
 NUMPY_MODELS = ("kalman", "constant_velocity")
 INTENTION_MODELS = ("junction_exit", "lane_sequence")
-
-
-def ort_session(graph: bytes, threads: int | None = None):  # noqa: ANN201 - onnxruntime.InferenceSession
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.log_severity_level = 3
-    if threads:
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-    # A bundle holds several sessions, each with its own thread pool; pools that spin-wait after a run
-    # take the cores from the next model and from the numpy work between runs (bench/onboard.py).
-    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    return ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
 
 
 class Rasterizer:

@@ -8,6 +8,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from core.checks import number, numbers
 from core.errors import ConfigError
 from core.evaluation.metrics import EvaluationConfig
 from core.features.annotate import AnnotateConfig
@@ -16,7 +17,6 @@ from core.features.pedestrian import PedestrianNeighbourhoodConfig
 from core.labels.config import LabelConfig
 from core.models.registry import DEFAULT_MODELS, model_config
 from core.onboard.dispatch import DispatchConfig
-from core.pipeline.checks import number, numbers
 from core.trajectory.config import GenerationConfig
 from core.tuning.config import AutoTuneConfig
 

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.checks import number
 from core.features.annotate import type_code
 from core.features.sampling import sample_track
 from core.logs.tracks import Track
-from core.pipeline.checks import number
 from core.raster.errors import RasterError
 
 # Sample times closer than this are one time (sample_track's tolerance is 1 us too).
@@ -27,7 +27,7 @@ class AgentsAtTime:
     valid: np.ndarray  # (A, H) bool
     length: np.ndarray  # (A,) m, at the current time
     width: np.ndarray  # (A,) m
-    types: np.ndarray  # (A,) int8, core.features.annotate.TYPE_CODES
+    types: np.ndarray  # (A,) int8, core.logs.contract.TYPE_CODES
     step_s: float  # between history samples
 
     def __post_init__(self) -> None:

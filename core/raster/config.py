@@ -27,8 +27,8 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from core.checks import number
 from core.errors import ConfigError
-from core.pipeline.checks import number
 
 BGR = tuple[int, int, int]
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from core.checks import number, numbers
 from core.errors import ConfigError
-from core.pipeline.checks import number, numbers
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,4 +1,4 @@
-"""The sample predictions the evaluate stage records for the report page (core/evaluation/samples.py),
+"""The sample predictions the evaluate stage records for the report page (core/pipeline/samples.py),
 on simulated demo-area logs with their map: bounded, one window per behaviour first, drawn by the one
 rasterizer around the right obstacle, with each model's own prediction and the generator's top-k."""
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from core.evaluation.metrics import BEHAVIOUR_GROUPS
-from core.evaluation.samples import SampleConfig, choose_rows, sample_document
+from core.pipeline.samples import SampleConfig, choose_rows, sample_document
 from core.features.annotate import annotate_tracks
 from core.features.history import extract_history
 from core.labels import annotate_with_features

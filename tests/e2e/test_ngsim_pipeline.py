@@ -16,7 +16,7 @@ from mcap.reader import make_reader
 
 from api.cli.client import FleetcastClient
 from core.bundles.archive import read_verified_bundle
-from core.models.neural.onnx_export import run_onnx
+from core.models.onnx_session import run_onnx
 from core.models.registry import DEFAULT_MODELS
 
 pytestmark = [pytest.mark.slow]

@@ -28,7 +28,6 @@ from core.logs.columnar.checks import increasing_within, starts_of, unique_per_g
 from core.logs.columnar.store import (
     OBSTACLE_NUMBERS,
     POINT_NUMBERS,
-    TYPE_CODE,
     ObstacleColumns,
     PlanColumns,
     Polygon,
@@ -36,12 +35,11 @@ from core.logs.columnar.store import (
     lazy_plans,
     poses,
 )
-from core.logs.contract import EgoPose, PerceptionFrame, PlannedTrajectory
+from core.logs.contract import TYPE_CODES, EgoPose, PerceptionFrame, PlannedTrajectory
 from core.logs.validate import valid_track_id
 
 _NUMBER_TYPES = frozenset({int, float})
 _POLYGON_TYPES = frozenset({type(None), list})
-_TYPE_CODE_BY_NAME = {t.value: code for t, code in TYPE_CODE.items()}
 _track_id_of = itemgetter("track_id")
 _type_of = itemgetter("type")
 _obstacle_numbers = itemgetter(*OBSTACLE_NUMBERS)
@@ -131,7 +129,7 @@ class JsonFrames:
         if n and (set(map(type, track_ids)) != {str} or not all(map(valid_track_id, track_ids))):
             raise Undecided("a track_id is not a non-empty printable string")
         try:
-            codes = np.fromiter(map(_TYPE_CODE_BY_NAME.__getitem__, self._types), dtype=np.int8, count=n)
+            codes = np.fromiter(map(TYPE_CODES.__getitem__, self._types), dtype=np.int8, count=n)
         except (KeyError, TypeError) as exc:
             raise Undecided("an obstacle type is not one of the four") from exc
         values = numbers(self._numbers, len(OBSTACLE_NUMBERS))

@@ -38,7 +38,6 @@ from core.logs.columnar.checks import increasing_within, starts_of, unique_per_g
 from core.logs.columnar.store import (
     OBSTACLE_NUMBERS,
     POINT_NUMBERS,
-    TYPE_CODE,
     ObstacleColumns,
     PlanColumns,
     Polygon,
@@ -46,7 +45,7 @@ from core.logs.columnar.store import (
     lazy_plans,
     poses,
 )
-from core.logs.contract import EgoPose, ObstacleType, PerceptionFrame, PlannedTrajectory
+from core.logs.contract import TYPE_CODES, EgoPose, ObstacleType, PerceptionFrame, PlannedTrajectory
 from core.logs.schemas import (
     OBSTACLE_COLUMNS,
     POINT_COLUMNS,
@@ -290,7 +289,7 @@ def _type_codes(numbers: np.ndarray, obstacle_type: Descriptor) -> np.ndarray:
     for value in enum.values:
         name = value.name.removeprefix(_PB_TYPE_PREFIX).lower()
         if name in ObstacleType._value2member_map_:
-            lookup[value.number] = TYPE_CODE[ObstacleType(name)]
+            lookup[value.number] = TYPE_CODES[ObstacleType(name)]
     if ((numbers < 0) | (numbers >= len(lookup))).any():
         raise Undecided("an obstacle type number is outside the enum")
     codes = lookup[numbers]

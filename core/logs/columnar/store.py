@@ -29,8 +29,7 @@ from core.logs.contract import (
     PlannedTrajectory,
 )
 
-OBSTACLE_TYPES = tuple(ObstacleType)
-TYPE_CODE = {t: i for i, t in enumerate(OBSTACLE_TYPES)}
+OBSTACLE_TYPES = tuple(ObstacleType)  # by code: core.logs.contract.TYPE_CODES
 OBSTACLE_NUMBERS = ("x", "y", "heading", "vx", "vy", "length", "width")  # rows of ObstacleColumns.values
 POINT_NUMBERS = ("relative_time_s", "x", "y", "heading", "speed")  # rows of PlanColumns.values
 Polygon = tuple[tuple[float, float], ...]

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from core.checks import number
 from core.errors import ConfigError
-from core.pipeline.checks import number
 
 # The pedestrian model's losses (core/models/neural/pedestrian.py LOSSES implements them).
 PEDESTRIAN_LOSSES = ("mse", "distance")

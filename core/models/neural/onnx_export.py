@@ -59,10 +59,3 @@ def trajectory_signature(model: Any) -> dict[str, Any]:
 def export_trajectory(model: Any) -> bytes:
     names = ["history", "raster"] if model.uses_map else ["history"]
     return export_module(model.net, trajectory_example(model), names, ["trajectory"])
-
-
-def run_onnx(graph: bytes, inputs: dict[str, np.ndarray]) -> list[np.ndarray]:
-    """Run an exported graph with onnxruntime on the CPU, in a session made as the vehicle makes it."""
-    from core.onboard.runners import ort_session
-
-    return ort_session(graph).run(None, inputs)

@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from core.errors import ConfigError
-from core.features.annotate import TYPE_CODES
+from core.logs.contract import TYPE_CODES
 from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
 from core.models.extension import extend
 from core.models.inputs import (

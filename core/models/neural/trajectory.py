@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from core.errors import ConfigError
-from core.features.annotate import TYPE_CODES
+from core.logs.contract import TYPE_CODES
 from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
 from core.models.extension import extend
 from core.models.inputs import (

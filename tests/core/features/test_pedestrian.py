@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from core.errors import ConfigError
-from core.features.annotate import TYPE_CODES
 from core.features.history import extract_history
 from core.features.pedestrian import (
     NO_NEIGHBOUR,
     PedestrianNeighbourhoodConfig,
     extract_pedestrian_neighbourhood,
 )
+from core.logs.contract import TYPE_CODES
 from tests.support import ArrayTrack
 
 T0_NS = 10**9

@@ -18,13 +18,13 @@ from typing import Any
 
 import numpy as np
 
+from core.checks import number
 from core.evaluation.metrics import BEHAVIOUR_GROUPS, TYPE_NAMES
 from core.evaluation.sample_views import SampleView, views
 from core.labels.lane_geometry import LaneGeometry
 from core.logs.contract import DriveLog
 from core.models.base import OutputKind, PredictionModel, TrainingData
 from core.pipeline import indirect
-from core.pipeline.checks import number
 from core.pipeline.config import JobConfig
 from core.pipeline.steps import skip_reason
 from core.raster.config import RasterConfig
