@@ -13,8 +13,8 @@ from sqlalchemy.orm import Session
 from api.auth_limits import LIMITER
 from api.errors import ApiError, not_found
 from storage import repositories as repo
+from storage.api_keys import authenticate
 from storage.db import session_scope
-from storage.keys import authenticate
 from storage.models import Area
 from storage.settings import Settings, get_settings
 

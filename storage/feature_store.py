@@ -20,6 +20,7 @@ from sqlalchemy.exc import IntegrityError
 from core.errors import FleetcastError
 from core.features.table import FeatureTable
 from core.labels.table import LabelTable
+from storage import artifact_keys
 from storage.blobs import BlobStore
 from storage.db import session_scope
 from storage.models import FeatureShard
@@ -30,13 +31,13 @@ class FeatureStoreError(FleetcastError):
 
 
 class FeatureStore:
-    def __init__(self, blobs: BlobStore, prefix: str = "features", index: bool = True) -> None:
+    def __init__(self, blobs: BlobStore, prefix: str = artifact_keys.FEATURES_PREFIX, index: bool = True) -> None:
         self.blobs = blobs
         self.prefix = prefix
         self.index = index  # False only where no database exists (e.g. a notebook on plain files)
 
     def key(self, subkey: str, log_sha256: str, config_hash: str) -> str:
-        return f"{self.prefix}/{subkey}/{log_sha256}/{config_hash}.npz"
+        return artifact_keys.feature_shard(subkey, log_sha256, config_hash, self.prefix)
 
     def has(self, subkey: str, log_sha256: str, config_hash: str) -> bool:
         return self.blobs.exists(self.key(subkey, log_sha256, config_hash))

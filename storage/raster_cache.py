@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from core.maps.model import LaneGraph
 from core.raster import RasterConfig, StaticLayer, render_static_layer, static_layer_key
+from storage import artifact_keys
 from storage.blobs import BlobStore
 
 
 def static_layer(blobs: BlobStore, map_sha256: str, graph: LaneGraph, config: RasterConfig) -> StaticLayer:
-    key = f"raster/static/{static_layer_key(map_sha256, config)}.layer"
+    key = artifact_keys.static_layer_blob(static_layer_key(map_sha256, config))
     if blobs.exists(key):
         return StaticLayer.from_bytes(blobs.get_bytes(key))
     layer = render_static_layer(graph, config)

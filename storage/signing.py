@@ -17,11 +17,6 @@ from storage.settings import Settings, get_settings
 from storage.temp_files import create_secret_once
 
 
-def signature_blob_key(archive_key: str) -> str:
-    """Blob key of the manifest signature stored beside the bundle archive at `archive_key`."""
-    return archive_key.removesuffix(".tar") + ".sig.json"
-
-
 def rotation_records(settings: Settings | None = None) -> list[dict]:
     """The key rotation records vehicles may need, oldest first (none without a rotations file)."""
     settings = settings or get_settings()

@@ -8,44 +8,32 @@ import json
 from collections.abc import Callable
 from typing import Any
 
-from core import __version__ as code_version
-from core.pipeline.samples import sample_document
 from core.labels.lane_geometry import lane_geometry
 from core.logs.tracks import tracks_from_log
 from core.models.base import PredictionModel, TrainingData
 from core.pipeline import indirect, steps
-from core.pipeline.config import config_hash
+from core.pipeline.samples import sample_document
 from core.raster.source import SceneRasterSource
+from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import BlobStore
 from storage.db import session_scope
 from storage.raster_cache import static_layer
+from workers.context import LogRef, StageContext
 from workers.model_store import load_models, save_models
-from workers.stages import StageContext, _drive_log, area_map
 from workers.training_data import RASTER_CONFIG, job_rows
 from workers.warm_start import models_from_archive, source_models
 
 
-def models_key(ctx: StageContext, stage: str) -> str:
-    h = config_hash(stage, code_version, ctx.cfg.as_dict(), sorted(log.sha256 for log in ctx.train_logs),
-                    [log.topics for log in ctx.train_logs], ctx.spec.get("warm_start_bundle_id"))
-    return f"models/{stage}/{h}"
-
-
-def eval_key(ctx: StageContext) -> str:
-    h = config_hash("evaluate", models_key(ctx, "tune"), sorted(log.sha256 for log in ctx.eval_logs))
-    return f"reports/evaluate/{h}.json"
-
-
-def stage_train(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    prefix = models_key(ctx, "train")
-    if ctx.blobs.exists(f"{prefix}/models.json"):
+def train(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+    prefix = ctx.models_prefix("train")
+    if ctx.blobs.exists(artifact_keys.models_document(prefix)):
         _, extra = load_models(ctx.blobs, prefix)
         return prefix, {"reused": True, "samples": extra.get("samples")}
     configured = steps.build_models(ctx.cfg)
     data = job_rows(ctx, ctx.train_logs, training=True, models=configured)
     warm = source_models(ctx)
-    checkpoints = {name: BlobCheckpoint(ctx.blobs, f"checkpoints/{prefix}/{name}.pt") for name in configured}
+    checkpoints = {name: BlobCheckpoint(ctx.blobs, artifact_keys.checkpoint(prefix, name)) for name in configured}
     models, fit_stats = steps.fit_models(ctx.cfg, data, ctx.progress, warm, checkpoints.get)
     save_models(ctx.blobs, prefix, models, {"fit": fit_stats, "samples": int(len(data))})
     for ckpt in checkpoints.values():  # the final weights are in the models' artifacts now
@@ -71,14 +59,14 @@ class BlobCheckpoint:
             self.blobs.delete(self.key)
 
 
-def stage_tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    prefix = models_key(ctx, "tune")
-    if ctx.blobs.exists(f"{prefix}/models.json"):
+def tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+    prefix = ctx.models_prefix("tune")
+    if ctx.blobs.exists(artifact_keys.models_document(prefix)):
         return prefix, {"reused": True}
-    models, extra = load_models(ctx.blobs, models_key(ctx, "train"))
+    models, extra = load_models(ctx.blobs, ctx.models_prefix("train"))
     data = job_rows(ctx, ctx.train_logs, training=False)
     tuning = steps.tune_models(ctx.cfg, models, data, _half(ctx.progress, 0))
-    amap = area_map(ctx)
+    amap = ctx.area_map()
     if amap is None:
         tuning["trajectory_cost"] = {"skipped": "the area has no map: trajectories are generated along its lanes"}
     else:
@@ -90,9 +78,9 @@ def stage_tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                     "cost_datums": (cost.get("datums") or {}).get("used", 0)}
 
 
-def _logs(ctx: StageContext, refs: list) -> list:  # noqa: ANN001 - LogRef
+def _logs(ctx: StageContext, refs: list[LogRef]) -> list:
     """The decoded logs, in the order job_rows stacks them (their ego plans feed the collision term)."""
-    return [_drive_log(ctx, ref) for ref in refs]
+    return [ctx.drive_log(ref) for ref in refs]
 
 
 def _half(progress, index: int):  # noqa: ANN001, ANN202 - the stage's progress callback
@@ -100,24 +88,14 @@ def _half(progress, index: int):  # noqa: ANN001, ANN202 - the stage's progress 
     return lambda f, counters: progress(0.5 * (index + f), counters)
 
 
-def stable_key(ctx: StageContext, stable_bundle_id: str) -> str:
-    """Where the area's stable bundle, evaluated on this job's held-out rows, is kept."""
-    return f"reports/stable/{config_hash('stable', eval_key(ctx), stable_bundle_id)}.json"
-
-
-def samples_key(ctx: StageContext) -> str:
-    """Where the evaluation's sample predictions are kept, beside its metrics (same inputs, same hash)."""
-    return eval_key(ctx).removesuffix(".json") + ".samples.json"
-
-
-def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
-    key = eval_key(ctx)
+def evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+    key = ctx.evaluation_key()
     stable = _stable_bundle(ctx)
-    need_stable = stable is not None and not ctx.blobs.exists(stable_key(ctx, stable[0]))
-    need_samples = not ctx.blobs.exists(samples_key(ctx))
+    need_stable = stable is not None and not ctx.blobs.exists(ctx.stable_key(stable[0]))
+    need_samples = not ctx.blobs.exists(ctx.samples_key())
     if ctx.blobs.exists(key) and not need_stable and not need_samples:
         return key, {"reused": True}
-    models, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
+    models, tuned = load_models(ctx.blobs, ctx.models_prefix("tune"))
     source = source_models(ctx)
     stable_models = models_from_archive(ctx.blobs, stable[1]) if stable is not None else None
     data = job_rows(ctx, ctx.eval_logs, training=False,
@@ -126,7 +104,7 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     if not ctx.blobs.exists(key):
         metrics = steps.evaluate_models(ctx.cfg, models, data, _half(ctx.progress, 0))
         cost = tuned.get("tuning", {}).get("trajectory_cost", {})
-        amap = area_map(ctx)
+        amap = ctx.area_map()
         if amap is not None and "weights" in cost:
             metrics.update(indirect.evaluate_generation(ctx.cfg, models, data, lane_geometry(amap.index),
                                                         indirect.weights_from_tuning(cost), _half(ctx.progress, 1),
@@ -134,16 +112,16 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         doc: dict[str, Any] = {"metrics": metrics, "windows": int(len(data))}
         if source:
             # The source area's bundle, unchanged, on this area's held-out rows: what adaptation gains.
-            doc["zero_shot"] = {"bundle_id": ctx.spec["warm_start_bundle_id"],
+            doc["zero_shot"] = {"bundle_id": ctx.spec.warm_start_bundle_id,
                                 "metrics": steps.evaluate_models(ctx.cfg, _comparable(source, models), data)}
         ctx.blobs.put_bytes(key, json.dumps(doc).encode())
     if need_samples:
-        ctx.blobs.put_bytes(samples_key(ctx), json.dumps(_samples(ctx, models, tuned, data, eval_logs)).encode())
+        ctx.blobs.put_bytes(ctx.samples_key(), json.dumps(_samples(ctx, models, tuned, data, eval_logs)).encode())
     if stable is not None and stable_models is not None:
         # The stable bundle's models on the same rows: what promotion compares this job's bundle with.
         comparison = {"bundle_id": stable[0], "version": stable[2],
                       "metrics": steps.evaluate_models(ctx.cfg, _comparable(stable_models, models), data)}
-        ctx.blobs.put_bytes(stable_key(ctx, stable[0]), json.dumps(comparison).encode())
+        ctx.blobs.put_bytes(ctx.stable_key(stable[0]), json.dumps(comparison).encode())
     return key, {"windows": int(len(data)), "models_evaluated": len(models),
                  "stable_compared": stable[2] if stable is not None else None}
 
@@ -151,7 +129,7 @@ def stage_evaluate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
 def _samples(ctx: StageContext, models: dict[str, PredictionModel], tuned: dict[str, Any], data: TrainingData,
              eval_logs: Callable[[], list]) -> dict[str, Any]:
     """A few held-out windows drawn for the report page (core/pipeline/samples.py)."""
-    amap = area_map(ctx)
+    amap = ctx.area_map()
     if amap is None:
         return sample_document(ctx.cfg, models, data, None, RASTER_CONFIG)
     logs = eval_logs()
@@ -175,5 +153,3 @@ def _stable_bundle(ctx: StageContext) -> tuple[str, str, int] | None:
 def _comparable(source: dict[str, PredictionModel], models: dict[str, PredictionModel]) -> dict[str, PredictionModel]:
     return {name: m for name, m in source.items() if name in models}
 
-
-STAGE_FUNCTIONS = {"train": stage_train, "tune": stage_tune, "evaluate": stage_evaluate}

@@ -3,7 +3,6 @@ names each model's binary artifacts (weights, ONNX), which are stored content-ad
 
 from __future__ import annotations
 
-import hashlib
 import json
 import tempfile
 from pathlib import Path
@@ -11,11 +10,8 @@ from typing import Any
 
 from core.models.base import PredictionModel
 from core.models.registry import model_class
+from storage import artifact_keys
 from storage.blobs import BlobStore
-
-
-def artifact_key(data: bytes) -> str:
-    return f"models/artifacts/{hashlib.sha256(data).hexdigest()}"
 
 
 def save_models(blobs: BlobStore, prefix: str, models: dict[str, PredictionModel], extra: dict[str, Any]) -> None:
@@ -25,14 +21,15 @@ def save_models(blobs: BlobStore, prefix: str, models: dict[str, PredictionModel
             doc = json.loads(model.export(Path(tmp) / f"{name}.json").read_text())
             refs = {}
             for filename, data in model.artifacts().items():
-                key = artifact_key(data)
+                key = artifact_keys.model_artifact(data)
                 if not blobs.exists(key):
                     blobs.put_bytes(key, data)
                 refs[filename] = key
             doc["artifacts"] = refs
             docs[name] = doc
     # One document holds every model so the stage's output appears atomically, all or nothing.
-    blobs.put_bytes(f"{prefix}/models.json", json.dumps({"models": docs, **extra}, sort_keys=True).encode())
+    document = json.dumps({"models": docs, **extra}, sort_keys=True).encode()
+    blobs.put_bytes(artifact_keys.models_document(prefix), document)
 
 
 def load_model_document(doc: dict[str, Any], files: dict[str, bytes]) -> PredictionModel:
@@ -44,7 +41,7 @@ def load_model_document(doc: dict[str, Any], files: dict[str, bytes]) -> Predict
 
 
 def load_models(blobs: BlobStore, prefix: str) -> tuple[dict[str, PredictionModel], dict[str, Any]]:
-    doc = json.loads(blobs.get_bytes(f"{prefix}/models.json"))
+    doc = json.loads(blobs.get_bytes(artifact_keys.models_document(prefix)))
     models = {}
     for name, d in doc.pop("models").items():
         files = {fn: blobs.get_bytes(key) for fn, key in (d.get("artifacts") or {}).items()}

@@ -17,23 +17,24 @@ from core.evaluation.promotion import PromotionConfig, compare
 from core.labels import label_statistics
 from core.maps.json_format import dump_lane_graph_json
 from core.trajectory.cost import APOLLO_DEFAULT
+from storage import artifact_keys
 from storage import repositories as repo
 from storage.db import session_scope
 from storage.models import Bundle
 from storage.raster_cache import static_layer
 from storage.settings import get_settings
-from storage.signing import signature_blob_key, signing_key
-from workers.model_stages import eval_key, models_key, samples_key, stable_key
+from storage.signing import signing_key
+from workers.context import AreaMap, StageContext
+from workers.feature_stages import scene_tables
 from workers.model_store import load_models
 from workers.progress import JobCancelled
-from workers.report_keys import samples_blob_key
-from workers.stages import StageContext, area_map, scene_tables
+from workers.stage_registry import per_log_stages
 from workers.training_data import RASTER_CONFIG
 
 
 def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
-    _, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
-    evaluation = json.loads(ctx.blobs.get_bytes(eval_key(ctx)))
+    _, tuned = load_models(ctx.blobs, ctx.models_prefix("tune"))
+    evaluation = json.loads(ctx.blobs.get_bytes(ctx.evaluation_key()))
     with session_scope() as s:
         stages = {st.name: dict(st.counters or {}) for st in repo.job_by_id(s, ctx.job_id).stages}
 
@@ -47,8 +48,7 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "created": created,
         "code_version": code_version,
         "split": {"by": "log", "train_logs": logs(ctx.train_logs), "eval_logs": logs(ctx.eval_logs)},
-        "annotation": {"samples_annotated": stages.get("annotate", {}).get("samples_annotated"),
-                       "samples_extracted": stages.get("extract", {}).get("samples_extracted")},
+        "annotation": {st.counter: stages.get(st.name, {}).get(st.counter) for st in per_log_stages()},
         "labels": _label_report(ctx),
         "evaluation": {"windows": evaluation["windows"], "stride_steps": ctx.cfg.evaluation.stride_steps,
                        "horizons_s": list(ctx.cfg.evaluation.horizons_s)},
@@ -65,7 +65,7 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
 def _samples(ctx: StageContext) -> tuple[bytes | None, dict[str, Any] | None]:
     """The evaluation's sample predictions and the report's note of them; none for a job evaluated
     before samples were recorded. They stay out of the archive: vehicles never need them."""
-    key = samples_key(ctx)
+    key = ctx.samples_key()
     if not ctx.blobs.exists(key):
         return None, None
     data = ctx.blobs.get_bytes(key)
@@ -81,7 +81,7 @@ def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
         stable_ref = None if stable is None else (stable.id, stable.version)
     if stable_ref is None:
         return {"promote": True, "reason": "the first bundle of the area", "stable_bundle_id": None}
-    key = stable_key(ctx, stable_ref[0])
+    key = ctx.stable_key(stable_ref[0])
     if not ctx.blobs.exists(key):
         return {"promote": False, "stable_bundle_id": stable_ref[0],
                 "reason": f"v{stable_ref[1]} became stable after this job was evaluated, so the two were not "
@@ -133,7 +133,8 @@ def _trajectory_cost(ctx: StageContext, tuned: dict[str, Any]) -> dict[str, Any]
 RASTER_LAYER_PATH = "raster/static_layer.bin"
 
 
-def _raster_entry(ctx: StageContext, models: dict, amap, files: dict[str, bytes]) -> dict[str, Any] | None:  # noqa: ANN001
+def _raster_entry(ctx: StageContext, models: dict, amap: AreaMap | None,
+                  files: dict[str, bytes]) -> dict[str, Any] | None:
     """The static layer the semantic-map models were trained on, with its config: the vehicle crops the
     same pixels instead of re-drawing the map (docs/bundle-format.md)."""
     if not any("semantic_map" in m.consumes for m in models.values()):
@@ -143,18 +144,19 @@ def _raster_entry(ctx: StageContext, models: dict, amap, files: dict[str, bytes]
     return {"static_layer": RASTER_LAYER_PATH, "config": config.as_dict()}
 
 
-def _discard(ctx: StageContext, *keys: str) -> None:
+def _discard(ctx: StageContext, archive_key: str, report_key: str) -> None:
     """Remove artifacts of a bundle that was never published, so nothing is left orphaned."""
-    for key in keys:
+    for key in (archive_key, report_key, artifact_keys.bundle_samples(report_key),
+                artifact_keys.bundle_signature(archive_key)):
         ctx.blobs.delete(key)
 
 
-def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
+def package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     with session_scope() as s:
         existing = repo.bundle_for_job(s, ctx.job_id)
         if existing is not None:
             return existing.archive_key, {"bundle_id": existing.id, "version": existing.version, "reused": True}
-    models, tuned = load_models(ctx.blobs, models_key(ctx, "tune"))
+    models, tuned = load_models(ctx.blobs, ctx.models_prefix("tune"))
     trajectory_cost = _trajectory_cost(ctx, tuned.get("tuning", {}).get("trajectory_cost", {}))
     for _attempt in range(5):
         with session_scope() as s:
@@ -168,14 +170,14 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         report["promotion"] = promotion
         with tempfile.TemporaryDirectory() as tmp:
             files, entries = model_entries(models, Path(tmp))
-            amap = area_map(ctx)
+            amap = ctx.area_map()
             map_entry = raster_entry = None
             if amap is not None:
                 # The map the job was trained on travels with its models: the onboard generator and
                 # rasterizer need the same lanes (docs/bundle-format.md).
                 files[MAP_PATH] = dump_lane_graph_json(amap.graph)
                 map_entry = {"path": MAP_PATH, "format": "fleetcast-json",
-                             "map_version_id": ctx.spec.get("map_version_id"), "source_sha256": amap.sha256}
+                             "map_version_id": ctx.spec.map_version_id, "source_sha256": amap.sha256}
             raster_entry = _raster_entry(ctx, models, amap, files)
             manifest = {
                 "area": ctx.area_name, "version": version, "created": created, "expires": expires,
@@ -192,14 +194,15 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
             manifest = write_bundle(archive, manifest, files, report, signing_key=key)
             sha, size = sha256_file(archive), archive.stat().st_size
             # Keyed by content: a racing twin of this task can never overwrite the archive a row points at.
-            archive_key = f"bundles/{ctx.area_id}/{sha}.tar"
-            report_key = f"bundles/{ctx.area_id}/{sha}.report.json"
+            archive_key = artifact_keys.bundle_archive(ctx.area_id, sha)
+            report_key = artifact_keys.bundle_report(ctx.area_id, sha)
             ctx.blobs.put_bytes(report_key, canonical_json(report))
             if samples is not None:
-                ctx.blobs.put_bytes(samples_blob_key(report_key), samples)
+                ctx.blobs.put_bytes(artifact_keys.bundle_samples(report_key), samples)
             # The manifest's signature beside the archive, for the API's latest endpoint (Ed25519 is
             # deterministic: these are the bytes of the archive's manifest.sig).
-            ctx.blobs.put_bytes(signature_blob_key(archive_key), canonical_json(key.sign(canonical_json(manifest))))
+            signature = canonical_json(key.sign(canonical_json(manifest)))
+            ctx.blobs.put_bytes(artifact_keys.bundle_signature(archive_key), signature)
             ctx.blobs.put_file(archive_key, archive)
         try:
             with session_scope() as s:
@@ -225,10 +228,10 @@ def stage_package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                                               promotion["reason"])
                 return archive_key, {"bundle_id": row.id, "version": version, "sha256": sha}
         except JobCancelled:
-            _discard(ctx, archive_key, report_key, samples_blob_key(report_key), signature_blob_key(archive_key))
+            _discard(ctx, archive_key, report_key)
             raise
         except IntegrityError:
-            _discard(ctx, archive_key, report_key, samples_blob_key(report_key), signature_blob_key(archive_key))
+            _discard(ctx, archive_key, report_key)
             with session_scope() as s:
                 existing = repo.bundle_for_job(s, ctx.job_id)
                 if existing is not None:  # a redelivered twin of this task finished first

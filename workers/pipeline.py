@@ -7,20 +7,18 @@ from celery import chain, chord
 from sqlalchemy.orm import Session
 
 from core.errors import FleetcastError
-from core.pipeline.config import PER_LOG_STAGE_NAMES
+from core.pipeline.spec import JobSpec
 from storage import repositories as repo
 from storage.models import Job
 from storage.settings import Settings
 from workers.celery_app import celery_app
-
-
-def stage_queue(stage: str, settings: Settings) -> str:
-    return settings.train_queue if stage == "train" else "cpu"
+from workers.stage_registry import stage
 
 
 def stage_signature(job_id: str, run: int, name: str, last: bool, log_ids: list[str], settings: Settings):  # noqa: ANN201
-    queue = stage_queue(name, settings)
-    if name in PER_LOG_STAGE_NAMES:
+    declared = stage(name)
+    queue = declared.queue(settings)
+    if declared.per_log:
         # One task per log, so more workers finish sooner; the chord body closes the stage.
         header = [celery_app.signature("fleetcast.run_stage_part", (job_id, name, run, log_id), immutable=True,
                                        queue=queue) for log_id in log_ids]
@@ -74,7 +72,7 @@ def restart_job(session: Session, job: Job, settings: Settings) -> Job:
 def enqueue_or_fail(session: Session, job: Job, stages: list[str], settings: Settings) -> None:
     """Enqueue the job's chain; if the broker refuses, the job says so instead of waiting forever."""
     try:
-        enqueue_job(job.id, job.run, stages, job.spec["train_log_ids"] + job.spec["eval_log_ids"], settings)
+        enqueue_job(job.id, job.run, stages, JobSpec.from_dict(job.spec).log_ids, settings)
     except Exception as e:  # any broker failure
         repo.set_job_state(session, job.id, "failed", reason=f"could not be queued: broker unreachable "
                            f"({type(e).__name__}: {e}); retry the job", run=job.run)

@@ -17,17 +17,13 @@ from storage.blobs import StorageError, get_blob_store
 from storage.db import session_scope
 from storage.settings import get_settings
 from workers.celery_app import celery_app
+from workers.context import load_context
 from workers.heartbeat import heartbeat
-from workers.model_stages import STAGE_FUNCTIONS as MODEL_STAGE_FUNCTIONS
-from workers.package import stage_package
 from workers.progress import JobCancelled
 from workers.reaper import clean_temporaries
-from workers.stages import PER_LOG_STAGES, STAGE_FUNCTIONS, load_context, run_log_part
+from workers.stage_registry import stage as declared_stage
 
 log = logging.getLogger("fleetcast.workers")
-
-ALL_STAGE_FUNCTIONS = {**STAGE_FUNCTIONS, **MODEL_STAGE_FUNCTIONS, "package": stage_package}
-
 
 @signals.worker_ready.connect
 def _remove_dead_temporaries(**_: object) -> None:
@@ -112,7 +108,7 @@ def run_stage(job_id: str, stage: str, run: int, last: bool = False) -> None:
     try:
         ctx = load_context(job_id, stage, run, get_blob_store())
         with heartbeat(job_id, stage, get_settings().stage_heartbeat_interval_s):
-            output_key, counters = ALL_STAGE_FUNCTIONS[stage](ctx)
+            output_key, counters = declared_stage(stage).function()(ctx)
     except JobCancelled:
         _fail(job_id, stage, run, "cancelled", "job was cancelled")
         raise Ignore() from None
@@ -165,7 +161,7 @@ def run_stage_part(job_id: str, stage: str, run: int, log_id: str) -> str:
     try:
         ctx = load_context(job_id, stage, run, get_blob_store())
         with heartbeat(job_id, stage, get_settings().stage_heartbeat_interval_s):
-            samples, reused = run_log_part(ctx, stage, log_id)
+            samples, reused = declared_stage(stage).function()(ctx, ctx.log(log_id))
     except JobCancelled:
         return "skipped"
     except SoftTimeLimitExceeded:
@@ -191,7 +187,7 @@ def _part_failed(job_id: str, stage: str, run: int, log_id: str, reason: str) ->
 def _parts_counters(s, job_id: str, stage: str) -> tuple[float, dict]:  # noqa: ANN001
     summary = repo.parts_summary(s, job_id, stage)
     counters = {"logs_done": summary["succeeded"], "logs_total": summary["total"],
-                PER_LOG_STAGES[stage].counter: summary["samples"], "logs_reused": summary["reused"]}
+                declared_stage(stage).counter: summary["samples"], "logs_reused": summary["reused"]}
     return summary["succeeded"] / max(1, summary["total"]), counters
 
 

@@ -9,16 +9,7 @@ from core.pipeline import steps
 from core.raster import RasterConfig
 from core.raster.source import SceneRasterSource
 from storage.raster_cache import static_layer
-from workers.stages import (
-    LogRef,
-    StageContext,
-    _drive_log,
-    _hash_annotate,
-    _hash_history,
-    _hash_pedestrian,
-    _hash_scene,
-    area_map,
-)
+from workers.context import AreaMap, LogRef, StageContext
 
 # The rasters of training and the static layer the bundle carries (workers/package.py): one config.
 RASTER_CONFIG = RasterConfig()
@@ -27,25 +18,28 @@ RASTER_CONFIG = RasterConfig()
 def job_rows(ctx: StageContext, logs: list[LogRef], training: bool,
              models: dict[str, PredictionModel] | None = None) -> TrainingData:
     fs = ctx.features
-    hist = [fs.get("history", log.sha256, _hash_history(ctx, log)) for log in logs]
-    labels = [fs.get("labels", log.sha256, _hash_annotate(ctx, log)) for log in logs]
-    extra = {"pedestrian": [fs.get("pedestrian", log.sha256, _hash_pedestrian(ctx, log)) for log in logs]}
-    amap = area_map(ctx)
+    hashes = [ctx.feature_hashes(log) for log in logs]
+
+    def tables(sub: str) -> list:
+        return [fs.get(sub, log.sha256, h[sub]) for log, h in zip(logs, hashes, strict=True)]
+
+    amap = ctx.area_map()
+    extra = {"pedestrian": tables("pedestrian")}
     scenes = None
     if amap is not None:
-        hashes = [_hash_scene(ctx, log, amap) for log in logs]
         for sub in ("junction", "lane_sequence"):
-            extra[sub] = [fs.get(sub, log.sha256, h) for log, h in zip(logs, hashes, strict=True)]
-        scenes = [fs.get_labels("scene", log.sha256, h) for log, h in zip(logs, hashes, strict=True)]
-    data, _ = steps.windows_for(hist, labels, ctx.cfg, extra=extra, scenes=scenes, training=training)
+            extra[sub] = tables(sub)
+        scenes = [fs.get_labels("scene", log.sha256, h["scene"]) for log, h in zip(logs, hashes, strict=True)]
+    data, _ = steps.windows_for(tables("history"), tables("labels"), ctx.cfg, extra=extra, scenes=scenes,
+                                training=training)
     if amap is not None and any("semantic_map" in m.consumes for m in (models or {}).values()):
         data.rasters = _raster_source(ctx, logs, amap)
     return data
 
 
-def _raster_source(ctx: StageContext, logs: list[LogRef], amap) -> SceneRasterSource:  # noqa: ANN001
+def _raster_source(ctx: StageContext, logs: list[LogRef], amap: AreaMap) -> SceneRasterSource:
     config = RASTER_CONFIG
     layer = static_layer(ctx.blobs, amap.sha256, amap.graph, config)
     # The logs' tracks, so each row's frame can be rendered up to its own timestamp.
-    tracks = [tracks_from_log(_drive_log(ctx, log)) for log in logs]
+    tracks = [tracks_from_log(ctx.drive_log(log)) for log in logs]
     return SceneRasterSource(layer, config, tracks)

@@ -13,12 +13,12 @@ from core.models.base import PredictionModel
 from storage.blobs import BlobStore
 from storage.db import session_scope
 from storage.models import Bundle
+from workers.context import StageContext
 from workers.model_store import load_model_document
-from workers.stages import StageContext
 
 
 def source_models(ctx: StageContext) -> dict[str, PredictionModel] | None:
-    bundle_id = ctx.spec.get("warm_start_bundle_id")
+    bundle_id = ctx.spec.warm_start_bundle_id
     if not bundle_id:
         return None
     with session_scope() as s:

@@ -21,8 +21,8 @@ def prepare_service(migrate: bool = True, owns_workers: bool = False) -> str | N
     """Start-up: migrate, clean partial uploads, and create the first admin key once. With
     `owns_workers` (the embedded service, whose worker is the only one), stages left running by a
     previous stop are failed with a reason so that they can be retried. Returns a new admin key."""
+    from storage.api_keys import create_key, list_keys
     from storage.db import session_scope
-    from storage.keys import create_key, list_keys
     from storage.migrate import upgrade_to_head
 
     settings = get_settings()
@@ -169,8 +169,8 @@ def keys_create(
     name: str = typer.Option("", help="A label for this key"),
 ) -> None:
     """Create a key and print it once; only its hash is stored."""
+    from storage.api_keys import create_key
     from storage.db import session_scope
-    from storage.keys import create_key
 
     with session_scope() as s:
         row, token = create_key(s, role, [a.strip() for a in areas.split(",") if a.strip()], name)
@@ -180,8 +180,8 @@ def keys_create(
 
 @keys_app.command("list")
 def keys_list() -> None:
+    from storage.api_keys import list_keys
     from storage.db import session_scope
-    from storage.keys import list_keys
 
     table = Table("id", "prefix", "name", "role", "areas", "created", "revoked")
     with session_scope() as s:
@@ -193,8 +193,8 @@ def keys_list() -> None:
 
 @keys_app.command("revoke")
 def keys_revoke(key: str = typer.Argument(..., help="Key id or prefix")) -> None:
+    from storage.api_keys import revoke_key
     from storage.db import session_scope
-    from storage.keys import revoke_key
 
     with session_scope() as s:
         row = revoke_key(s, key)

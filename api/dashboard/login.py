@@ -17,7 +17,7 @@ from api.auth_limits import LIMITER
 from api.dashboard.auth import DASHBOARD_ROLES, PageError
 from api.dashboard.templating import page
 from api.deps import SessionDep, SettingsDep
-from storage.keys import authenticate
+from storage.api_keys import authenticate
 
 router = APIRouter(prefix="/dashboard", include_in_schema=False)
 HOME = "/dashboard"

@@ -12,9 +12,9 @@ from typing import Any
 from api.cli.report_tables import report_tables
 from api.dashboard.plots import horizon_series, horizon_svg
 from api.dashboard.sample_plots import sample_png
+from storage import artifact_keys
 from storage.blobs import get_blob_store
 from storage.models import Bundle
-from workers.report_keys import samples_blob_key
 
 
 def load_report(bundle: Bundle) -> dict[str, Any]:
@@ -70,5 +70,5 @@ def _report(report_key: str) -> dict[str, Any]:
 
 @lru_cache(maxsize=16)
 def _samples(report_key: str) -> dict[str, Any] | None:
-    store, key = get_blob_store(), samples_blob_key(report_key)
+    store, key = get_blob_store(), artifact_keys.bundle_samples(report_key)
     return json.loads(store.get_bytes(key)) if store.exists(key) else None

@@ -14,10 +14,11 @@ from api.errors import ApiError, not_found
 from api.schemas import BundlePublic, ChannelEventPublic, PromoteRequest, RollbackRequest, SigningKeyPublic
 from core.bundles.signing import ALGORITHM
 from core.bundles.verify import signed_latest
+from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.models import Bundle
-from storage.signing import rotation_records, signature_blob_key, signing_key
+from storage.signing import rotation_records, signing_key
 
 area_router = APIRouter(prefix="/v1/areas/{area}/bundles", tags=["bundles"])
 router = APIRouter(prefix="/v1/bundles", tags=["bundles"])
@@ -34,7 +35,7 @@ def _public(request: Request, bundle: Bundle, area_name: str, latest: dict | Non
         event = repo.promotion_of(session, bundle.id)
         promotion = None if event is None else {"action": event.action, "reason": event.reason,
                                                 "actor": event.actor, "at": event.at.isoformat()}
-    sig_key = signature_blob_key(bundle.archive_key)
+    sig_key = artifact_keys.bundle_signature(bundle.archive_key)
     signature = json.loads(blobs.get_bytes(sig_key)) if blobs.exists(sig_key) else None
     return BundlePublic(
         id=bundle.id, area=area_name, version=bundle.version, job_id=bundle.job_id, sha256=bundle.sha256,
@@ -154,7 +155,7 @@ def _previous_stable(session, area_id: str, current: Bundle | None) -> Bundle | 
 
 def _require_installable(bundle: Bundle) -> None:
     """Vehicles refuse unsigned and expired bundles: making one stable would strand them."""
-    if not get_blob_store().exists(signature_blob_key(bundle.archive_key)):
+    if not get_blob_store().exists(artifact_keys.bundle_signature(bundle.archive_key)):
         raise ApiError(409, "not_installable", f"bundle v{bundle.version} is not signed (made before signing existed)")
     expires = bundle.manifest.get("expires")
     if expires is None or datetime.fromisoformat(expires) <= datetime.now(UTC):

@@ -10,11 +10,14 @@ from sqlalchemy.orm import Session
 from api.deps import Principal
 from api.errors import ApiError, not_found
 from api.schemas import JobCreate, JobPublic, StagePublic
-from core.pipeline.config import PER_LOG_STAGE_NAMES, STAGES, job_config
+from core.errors import ConfigError
+from core.pipeline.config import job_config
+from core.pipeline.spec import JobSpec
 from storage import repositories as repo
 from storage.models import Area, Bundle, Job, JobStage, JobStagePart
 from storage.settings import Settings
 from workers.pipeline import BrokerUnavailable, RestartRefused, enqueue_or_fail, restart_job
+from workers.stage_registry import per_log_stages, plan_stages
 
 
 def _split(session: Session, area: Area, body: JobCreate) -> tuple[list[str], list[str]]:
@@ -43,11 +46,10 @@ def _split(session: Session, area: Area, body: JobCreate) -> tuple[list[str], li
 
 
 def _stages(requested: list[str] | None) -> list[str]:
-    if requested is None:
-        return list(STAGES)
-    if not requested or list(requested) != list(STAGES[: len(requested)]):
-        raise ApiError(422, "invalid_job", f"stages must be a prefix of {', '.join(STAGES)}; got {requested}")
-    return list(requested)
+    try:
+        return plan_stages(requested)
+    except ConfigError as e:
+        raise ApiError(422, "invalid_job", e.message) from e
 
 
 def _warm_start(session: Session, body: JobCreate, principal: Principal | None) -> str | None:
@@ -67,15 +69,15 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     cfg = job_config(body.models, body.config)
     train_ids, eval_ids = _split(session, area, body)
     latest_map = repo.latest_map(session, area.id)
-    job = Job(area_id=area.id, state="queued", run=1, spec={
-        "train_log_ids": train_ids, "eval_log_ids": eval_ids, "stages": stages, "config": cfg.as_dict(),
-        "map_version_id": latest_map.id if latest_map else None, "warm_start_bundle_id": warm,
-    })
+    spec = JobSpec(tuple(train_ids), tuple(eval_ids), tuple(stages), cfg.as_dict(),
+                   latest_map.id if latest_map else None, warm)
+    job = Job(area_id=area.id, state="queued", run=1, spec=spec.as_dict())
     job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
     session.add(job)
     session.flush()
+    fanned_out = {st.name for st in per_log_stages()}
     session.add_all(JobStagePart(job_id=job.id, stage=name, log_id=log_id)
-                    for name in stages if name in PER_LOG_STAGE_NAMES for log_id in train_ids + eval_ids)
+                    for name in stages if name in fanned_out for log_id in spec.log_ids)
     session.commit()
     _enqueue(session, job, stages, settings)
     return job
@@ -118,10 +120,11 @@ def job_public(job: Job, area_name: str) -> JobPublic:
             pub.duration_s = (st.finished_at - st.started_at).total_seconds()
         stages.append(pub)
     progress = sum(st.progress for st in job.stages) / max(1, len(job.stages))
+    spec = JobSpec.from_dict(job.spec)
     return JobPublic(
         id=job.id, area=area_name, state=job.state, reason=job.reason, run=job.run, progress=progress,
         stages=stages,
-        train_log_ids=job.spec["train_log_ids"], eval_log_ids=job.spec["eval_log_ids"],
-        models=list(job.spec["config"]["models"]), bundle_id=job.bundle_id, created_at=job.created_at,
+        train_log_ids=list(spec.train_log_ids), eval_log_ids=list(spec.eval_log_ids), models=spec.models,
+        bundle_id=job.bundle_id, created_at=job.created_at,
         started_at=job.started_at, finished_at=job.finished_at,
     )

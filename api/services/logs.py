@@ -7,6 +7,7 @@ from pathlib import Path
 from sqlalchemy.exc import IntegrityError
 
 from api.errors import ApiError
+from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.db import session_scope
@@ -30,7 +31,7 @@ def register_log(area_id: str, spool: Path, sha: str, size: int, filename: str,
                 s.commit()
                 _enqueue(existing.id)
             return existing, False
-    key = f"logs/{area_id}/{sha}.mcap"
+    key = artifact_keys.log_blob(area_id, sha)
     store = get_blob_store()
     if not store.exists(key):
         store.put_file(key, spool, consume=True)  # the spool file is ours to hand over

@@ -12,6 +12,7 @@ from sqlalchemy.exc import IntegrityError
 
 from core.maps.io import detect_format, load_map, map_summary
 from core.maps.json_format import dump_lane_graph_json
+from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.db import session_scope
@@ -28,7 +29,7 @@ def publish_map(area_id: str, data: bytes, fmt: str | None) -> tuple[MapVersion,
     graph = load_map(data, fmt)  # raises MapImportError naming the element; nothing is written before
     normalised = dump_lane_graph_json(graph)
     # Content-addressed, so two racing uploads can never overwrite each other's lane graph.
-    key = f"maps/{area_id}/{hashlib.sha256(normalised).hexdigest()}.json"
+    key = artifact_keys.map_blob(area_id, normalised)
     get_blob_store().put_bytes(key, normalised)
     summary = map_summary(graph)
     for _attempt in range(5):

@@ -20,7 +20,6 @@ from core.labels.lane_geometry import LaneGeometry
 from core.logs.contract import TYPE_CODES
 from core.models.candidate_inputs import exit_inputs, history_window, lane_sequence_inputs
 from core.models.extension import extend
-from core.models.onnx_session import ort_session
 from core.models.inputs import (
     current_pose,
     gaussian_covariances,
@@ -29,6 +28,7 @@ from core.models.inputs import (
     to_map_covariances,
     to_map_points,
 )
+from core.models.onnx_session import ort_session
 from core.models.pedestrian_inputs import neighbour_inputs
 from core.onboard.rows import FrameRows
 from core.raster.config import RasterConfig

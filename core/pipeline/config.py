@@ -20,10 +20,6 @@ from core.onboard.dispatch import DispatchConfig
 from core.trajectory.config import GenerationConfig
 from core.tuning.config import AutoTuneConfig
 
-STAGES = ("validate", "annotate", "extract", "train", "tune", "evaluate", "package")
-# Stages that fan out into one task per log (workers/stages.py PER_LOG_STAGES implements them).
-PER_LOG_STAGE_NAMES = ("annotate", "extract")
-
 
 @dataclass(frozen=True, slots=True)
 class TuneConfig:

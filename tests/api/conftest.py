@@ -34,8 +34,8 @@ def app_client(test_home) -> Iterator[TestClient]:
 
 @pytest.fixture(scope="session")
 def keys(app_client) -> dict[str, str]:
+    from storage.api_keys import create_key
     from storage.db import session_scope
-    from storage.keys import create_key
 
     made = {}
     with session_scope() as s:

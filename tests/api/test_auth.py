@@ -32,8 +32,8 @@ def test_roles(app_client, keys, areas):
 
 
 def test_revoked_key_is_refused(app_client, keys, areas):
+    from storage.api_keys import create_key, revoke_key
     from storage.db import session_scope
-    from storage.keys import create_key, revoke_key
 
     with session_scope() as s:
         row, token = create_key(s, "vehicle", ["alpha"], "to revoke")

@@ -63,8 +63,8 @@ _names = itertools.count()
 
 @pytest.fixture(scope="module")
 def world(app_client, keys, tmp_path_factory):
+    from storage.api_keys import create_key
     from storage.db import session_scope
-    from storage.keys import create_key
 
     admin = keys["admin"]
     r = app_client.post("/v1/areas", headers=auth(admin), json={

@@ -43,8 +43,8 @@ def world(dash_app, test_home, tmp_path_factory) -> World:
     """Keys, two areas, logs and one finished job. The worker runs only while this is built: the tests
     only read, and a second worker kept alive beside tests/api's would take that suite's tasks (its
     log test reads its own worker's log)."""
+    from storage.api_keys import create_key
     from storage.db import session_scope
-    from storage.keys import create_key
 
     keys, ids = {}, {}
     with session_scope() as s:

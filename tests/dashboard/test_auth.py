@@ -81,8 +81,8 @@ def test_a_key_sees_only_its_areas_and_the_rest_answers_like_missing(dash_app, w
 
 
 def test_a_revoked_key_loses_the_dashboard_at_once(dash_app, world):
+    from storage.api_keys import create_key, revoke_key
     from storage.db import session_scope
-    from storage.keys import create_key, revoke_key
 
     with session_scope() as s:
         row, key = create_key(s, "uploader", [AREA], "dashboard revoked")

@@ -97,14 +97,15 @@ def test_sample_images_decode_and_show_the_raster_under_the_drawing(admin, dash_
 
 
 def test_the_report_names_its_samples_and_they_sit_beside_it(dash_app, world):
+
+    from storage import artifact_keys
     from storage import repositories as repo
     from storage.blobs import get_blob_store
     from storage.db import session_scope
-    from workers.report_keys import samples_blob_key
 
     with session_scope() as s:
         report_key = repo.bundle_by_id(s, world.job["bundle_id"]).report_key
-    doc = json.loads(get_blob_store().get_bytes(samples_blob_key(report_key)))
+    doc = json.loads(get_blob_store().get_bytes(artifact_keys.bundle_samples(report_key)))
     assert doc["format"] == "fleetcast-samples/1"
     assert len(doc["samples"]) == _report(dash_app, world)["samples"]["windows"]
     assert all(s["raster_png"] and s["generated"] and "kalman" in s["predictions"] for s in doc["samples"])

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from core.evaluation.metrics import BEHAVIOUR_GROUPS
-from core.pipeline.samples import SampleConfig, choose_rows, sample_document
 from core.features.annotate import annotate_tracks
 from core.features.history import extract_history
 from core.labels import annotate_with_features
@@ -22,6 +21,7 @@ from core.maps.index import MapIndex
 from core.models.constant_velocity import ConstantVelocityModel
 from core.models.kalman import KalmanModel
 from core.pipeline.config import job_config
+from core.pipeline.samples import SampleConfig, choose_rows, sample_document
 from core.pipeline.steps import windows_for
 from core.raster import RasterConfig, render_static_layer
 from core.raster.source import SceneRasterSource

@@ -7,13 +7,17 @@ import pytest
 from celery.exceptions import Ignore
 
 from core.models.registry import BASELINES
-from core.pipeline.config import STAGES, job_config
+from core.pipeline.config import job_config
 from tests.support import straight_line_log
-from workers.stages import PER_LOG_STAGES
+from workers.stage_registry import STAGE_NAMES as STAGES
+from workers.stage_registry import per_log_stages
+
+PER_LOG_STAGES = [st.name for st in per_log_stages()]
 
 
 @pytest.fixture
 def job_id(test_home, tmp_path):
+    from storage import artifact_keys
     from storage.blobs import get_blob_store
     from storage.db import session_scope
     from storage.migrate import upgrade_to_head
@@ -31,9 +35,10 @@ def job_id(test_home, tmp_path):
         for i in range(2):
             path = straight_line_log(tmp_path / f"l{i}.mcap", n_tracks=2 + i, road_test_id=f"rt-ip-{i}")
             sha = hashlib.sha256(path.read_bytes()).hexdigest()
-            store.put_file(f"logs/{area.id}/{sha}.mcap", path)
+            store.put_file(artifact_keys.log_blob(area.id, sha), path)
             row = DriveLogRecord(area_id=area.id, sha256=sha, size_bytes=path.stat().st_size,
-                                 blob_key=f"logs/{area.id}/{sha}.mcap", status="valid", road_test_id=f"rt-ip-{i}")
+                                 blob_key=artifact_keys.log_blob(area.id, sha), status="valid",
+                                 road_test_id=f"rt-ip-{i}")
             s.add(row)
             s.flush()
             ids.append(row.id)

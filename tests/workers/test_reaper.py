@@ -11,6 +11,7 @@ import pytest
 
 from core.models.registry import BASELINES
 from core.pipeline.config import job_config
+from core.pipeline.spec import JobSpec
 from storage.blobs import LocalBlobStore
 from storage.temp_files import owned_tempfile, remove_orphans
 
@@ -35,7 +36,8 @@ def _job(stage_states, job_state="running", age_s=0.0, beat_age_s=None, attempts
                     origin_lon=0)
         s.add(area)
         s.flush()
-        spec = {"train_log_ids": [], "eval_log_ids": [], "config": job_config(list(BASELINES), None).as_dict()}
+        spec = JobSpec((), (), tuple(name for name, _ in stage_states),
+                       job_config(list(BASELINES), None).as_dict()).as_dict()
         job = Job(area_id=area.id, state=job_state, spec=spec, run=run,
                   created_at=now - timedelta(seconds=age_s), started_at=now - timedelta(seconds=age_s),
                   queued_at=now - timedelta(seconds=age_s if queued_age_s is None else queued_age_s))

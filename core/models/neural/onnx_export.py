@@ -10,7 +10,6 @@ import io
 import warnings
 from typing import Any
 
-import numpy as np
 import torch
 
 from core.models.inputs import HISTORY_CHANNELS
