@@ -59,3 +59,15 @@ def exit_inputs(junction: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray
     out = np.stack([p[..., 0] / POSITION_SCALE_M, p[..., 1] / POSITION_SCALE_M, p[..., 2] / POSITION_SCALE_M,
                     np.cos(h), np.sin(h)], axis=-1)
     return out * mask[..., None], mask
+
+
+# The intention families' candidate builders, named by the registry (core/models/registry.py): both take
+# a row batch's features by sub-key and the model's config document, so the onboard runtime calls any
+# intention family the same way.
+def exit_candidates(features: dict[str, dict[str, np.ndarray]], config: dict) -> tuple[np.ndarray, np.ndarray]:
+    return exit_inputs(features["junction"])
+
+
+def lane_sequence_candidates(features: dict[str, dict[str, np.ndarray]],
+                             config: dict) -> tuple[np.ndarray, np.ndarray]:
+    return lane_sequence_inputs(features["lane_sequence"], int(config.get("lane_points", 10)))

@@ -1,60 +1,117 @@
-"""Model names → classes. Jobs name models; bundles record them; the onboard runtime loads them.
+"""Every model family, declared once. Jobs name families; bundles record them; the onboard runtime, the
+tune stage and the report's baselines read what they need from here.
 
-Learned models are imported on first use, so that a process that only validates a job (the API) or
-runs the analytic baselines does not load torch.
+A family's entry names its parts by "module:attribute" and they are imported on first use, so that a
+process that only validates a job (the API) or runs the analytic baselines never loads torch, and so
+that this module, which sits low in core, points at its runtime and tuning parts without importing them.
+Adding a family: its package (config, network, model) and one entry below (docs/architecture.md).
 """
 
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 from core.errors import ConfigError
 from core.models.base import PredictionModel, build_config
 
-_LOCATIONS: dict[str, str] = {
-    "constant_velocity": "core.models.constant_velocity:ConstantVelocityModel",
-    "kalman": "core.models.kalman:KalmanModel",
-    "lstm": "core.models.neural.trajectory:LSTMModel",
-    "semantic_lstm": "core.models.neural.trajectory:SemanticLSTMModel",
-    "semantic_lstm_uncertainty": "core.models.neural.trajectory:SemanticLSTMUncertaintyModel",
-    "junction_exit": "core.models.neural.junction_exit:JunctionExitModel",
-    "lane_sequence": "core.models.neural.lane_sequence:LaneSequenceModel",
-    "pedestrian": "core.models.neural.pedestrian:PedestrianModel",
-}
+# How a bundle runs a family on board (core/onboard/runners.py RUNNERS implements each kind).
+ONNX_TRAJECTORY = "onnx_trajectory"  # an exported network: history (and raster / neighbours) → trajectory
+NUMPY_TRAJECTORY = "numpy_trajectory"  # an analytic model, from its JSON document
+ONNX_INTENTION = "onnx_intention"  # probabilities over candidate exits / lane sequences: generation's priors
+ONBOARD_KINDS = (ONNX_TRAJECTORY, NUMPY_TRAJECTORY, ONNX_INTENTION)
 
-# The learned models' configs live apart from their networks (core/models/neural/configs.py), so that
-# validating a job's overrides never imports torch; the baselines' modules are light already.
-_CONFIG_LOCATIONS: dict[str, str] = {
-    "lstm": "core.models.neural.configs:LSTMConfig",
-    "semantic_lstm": "core.models.neural.configs:SemanticLSTMConfig",
-    "semantic_lstm_uncertainty": "core.models.neural.configs:SemanticLSTMConfig",
-    "junction_exit": "core.models.neural.configs:JunctionExitConfig",
-    "lane_sequence": "core.models.neural.configs:LaneSequenceConfig",
-    "pedestrian": "core.models.neural.configs:PedestrianConfig",
-}
 
-MODEL_NAMES: tuple[str, ...] = tuple(_LOCATIONS)
+def _load(location: str) -> Any:
+    module, attr = location.split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+@dataclass(frozen=True, slots=True)
+class ModelFamily:
+    name: str
+    model: str  # the PredictionModel class
+    onboard: str  # one of ONBOARD_KINDS
+    # The config dataclass, importable without torch; None where the model's own module is light.
+    config: str | None = None
+    # Intention families: builds the candidates and mask the network reads from a row's features; the
+    # function training uses, called by the onboard runtime as (features by sub-key, config document).
+    candidate_inputs: str | None = None
+    # Tuned on held-in data after training (core/tuning), as (tune config, step_s, model, rows, progress).
+    tune: str | None = None
+    # Class families: the heuristic they are reported against (core.models.class_heuristics) and the
+    # feature sub-key it reads.
+    class_baseline: tuple[str, str] | None = None
+    baseline: bool = False  # an analytic reference every learned model is compared with
+
+    def model_class(self) -> type[PredictionModel]:
+        return _load(self.model)
+
+    def config_class(self) -> type:
+        return _load(self.config) if self.config else self.model_class().Config
+
+    def candidate_builder(self) -> Callable[..., Any]:
+        if self.candidate_inputs is None:
+            raise ConfigError("model family has no candidate inputs", model=self.name)
+        return _load(self.candidate_inputs)
+
+    def tune_hook(self) -> Callable[..., dict[str, Any]] | None:
+        return _load(self.tune) if self.tune else None
+
+
+_NEURAL = "core.models.neural"
+FAMILIES: tuple[ModelFamily, ...] = (
+    ModelFamily("constant_velocity", "core.models.constant_velocity:ConstantVelocityModel", NUMPY_TRAJECTORY,
+                baseline=True),
+    ModelFamily("kalman", "core.models.kalman:KalmanModel", NUMPY_TRAJECTORY, baseline=True,
+                tune="core.tuning.kalman_noise:tune_process_noise"),
+    ModelFamily("lstm", f"{_NEURAL}.trajectory:LSTMModel", ONNX_TRAJECTORY, f"{_NEURAL}.configs:LSTMConfig"),
+    ModelFamily("semantic_lstm", f"{_NEURAL}.trajectory:SemanticLSTMModel", ONNX_TRAJECTORY,
+                f"{_NEURAL}.configs:SemanticLSTMConfig"),
+    ModelFamily("semantic_lstm_uncertainty", f"{_NEURAL}.trajectory:SemanticLSTMUncertaintyModel",
+                ONNX_TRAJECTORY, f"{_NEURAL}.configs:SemanticLSTMConfig"),
+    ModelFamily("junction_exit", f"{_NEURAL}.junction_exit:JunctionExitModel", ONNX_INTENTION,
+                f"{_NEURAL}.configs:JunctionExitConfig",
+                candidate_inputs="core.models.candidate_inputs:exit_candidates",
+                class_baseline=("nearest_exit_by_heading", "junction")),
+    ModelFamily("lane_sequence", f"{_NEURAL}.lane_sequence:LaneSequenceModel", ONNX_INTENTION,
+                f"{_NEURAL}.configs:LaneSequenceConfig",
+                candidate_inputs="core.models.candidate_inputs:lane_sequence_candidates",
+                class_baseline=("smallest_offset_sequence", "lane_sequence")),
+    ModelFamily("pedestrian", f"{_NEURAL}.pedestrian:PedestrianModel", ONNX_TRAJECTORY,
+                f"{_NEURAL}.configs:PedestrianConfig"),
+)
+_BY_NAME = {f.name: f for f in FAMILIES}
+assert all(f.onboard in ONBOARD_KINDS for f in FAMILIES)
+
+MODEL_NAMES: tuple[str, ...] = tuple(_BY_NAME)
 # Every model the product trains; a job on an area without a map or without pedestrians reports the
 # models that cannot apply as skipped, with the reason.
 DEFAULT_MODELS: tuple[str, ...] = MODEL_NAMES
-BASELINES: tuple[str, ...] = ("constant_velocity", "kalman")
+BASELINES: tuple[str, ...] = tuple(f.name for f in FAMILIES if f.baseline)
+
+
+def family(name: str) -> ModelFamily:
+    found = _BY_NAME.get(name)
+    if found is None:
+        raise ConfigError(f"unknown model {name!r}; available: {sorted(_BY_NAME)}", model=name)
+    return found
+
+
+def families_run_as(kind: str) -> tuple[str, ...]:
+    """The families a bundle runs on board as `kind` (one of ONBOARD_KINDS), in registry order."""
+    return tuple(f.name for f in FAMILIES if f.onboard == kind)
 
 
 def model_class(name: str) -> type[PredictionModel]:
-    location = _LOCATIONS.get(name)
-    if location is None:
-        raise ConfigError(f"unknown model {name!r}; available: {sorted(_LOCATIONS)}", model=name)
-    module, attr = location.split(":")
-    return getattr(importlib.import_module(module), attr)
+    return family(name).model_class()
 
 
 def config_class(name: str) -> type:
     """The config dataclass of model `name`, without importing the model (nor torch)."""
-    location = _CONFIG_LOCATIONS.get(name)
-    if location is None:
-        return model_class(name).Config
-    module, attr = location.split(":")
-    return getattr(importlib.import_module(module), attr)
+    return family(name).config_class()
 
 
 def model_config(name: str, overrides: dict | None) -> object:

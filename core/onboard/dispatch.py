@@ -24,10 +24,11 @@ from typing import Any
 from core.errors import BundleError, ConfigError
 from core.labels.classes import Priority
 from core.logs.contract import TYPE_CODES
+from core.models.registry import NUMPY_TRAJECTORY, ONNX_TRAJECTORY, families_run_as
 
-# What the runtime can run as an obstacle's trajectory (the exit and lane-sequence models are priors).
-RUNNABLE = ("semantic_lstm_uncertainty", "semantic_lstm", "lstm", "generation", "pedestrian", "kalman",
-            "constant_velocity")
+# What the runtime can run as an obstacle's trajectory: the trajectory families of the registry, and
+# generation from intentions (the exit and lane-sequence families are its priors, never run alone).
+RUNNABLE = (*families_run_as(ONNX_TRAJECTORY), *families_run_as(NUMPY_TRAJECTORY), "generation")
 ROLES = ("vehicle_caution", "vehicle_normal", "vehicle_ignore", "pedestrian", "other")
 _VEHICLE_ROLE = {int(Priority.CAUTION): "vehicle_caution", int(Priority.NORMAL): "vehicle_normal",
                  int(Priority.IGNORE): "vehicle_ignore"}

@@ -31,13 +31,12 @@ from core.labels.config import LabelConfig
 from core.labels.lane_geometry import LaneGeometry, lane_geometry
 from core.logs.contract import TYPE_CODES, DriveLog, EgoPose, PerceptionFrame, PlannedTrajectory
 from core.logs.tracks import Track
+from core.models.registry import MODEL_NAMES, NUMPY_TRAJECTORY, ONNX_INTENTION, ONNX_TRAJECTORY, family
 from core.onboard.dispatch import DispatchConfig, role_of
 from core.onboard.history import BufferConfig, ObstacleBuffers
 from core.onboard.rows import FrameRows
 from core.onboard.runners import (
     HORIZON_STEPS,
-    INTENTION_MODELS,
-    NUMPY_MODELS,
     Generation,
     NumpyTrajectory,
     OnnxClasses,
@@ -102,16 +101,18 @@ def _load_models(manifest: dict, files: dict[str, bytes], threads: int | None) -
         signature = entry.get("signature") or {}
         inputs = {i["name"] for i in signature.get("inputs", [])}
         onnx = entry.get("backend") == "onnx"
-        if entry.get("output") == "trajectory" and onnx and "history" in inputs:
+        # How the registry says the family runs on board; a family this release does not know is left out.
+        kind = family(name).onboard if name in MODEL_NAMES else None
+        if kind == ONNX_TRAJECTORY and entry.get("output") == "trajectory" and onnx and "history" in inputs:
             if "raster" in inputs and rasterizer is None:
                 continue  # a bundle from before rasters were bundled: its raster model cannot run here
             # A raster model runs beside the main thread (Predictor.predict_rows): one core fewer for it.
             own = max(1, threads - 1) if threads and "raster" in inputs else threads
             runners[name] = OnnxTrajectory(name, files[entry["artifacts"]["model.onnx"]], signature, rasterizer,
                                            own)
-        elif entry.get("output") == "trajectory" and name in NUMPY_MODELS:
+        elif kind == NUMPY_TRAJECTORY and entry.get("output") == "trajectory":
             runners[name] = NumpyTrajectory(json.loads(files[entry["path"]]))
-        elif name in INTENTION_MODELS and geom is not None and onnx:
+        elif kind == ONNX_INTENTION and geom is not None and onnx:
             intentions[name] = OnnxClasses(name, files[entry["artifacts"]["model.onnx"]], signature,
                                            json.loads(files[entry["path"]]), threads)
     cost = manifest.get("trajectory_cost") or {}

@@ -18,7 +18,7 @@ import numpy as np
 from core.errors import BundleError
 from core.labels.lane_geometry import LaneGeometry
 from core.logs.contract import TYPE_CODES
-from core.models.candidate_inputs import exit_inputs, history_window, lane_sequence_inputs
+from core.models.candidate_inputs import history_window
 from core.models.extension import extend
 from core.models.inputs import (
     current_pose,
@@ -30,6 +30,7 @@ from core.models.inputs import (
 )
 from core.models.onnx_session import ort_session
 from core.models.pedestrian_inputs import neighbour_inputs
+from core.models.registry import family, model_class
 from core.onboard.rows import FrameRows
 from core.raster.config import RasterConfig
 from core.raster.render import render_raster
@@ -41,8 +42,6 @@ from core.trajectory.intentions import row_intentions
 from core.trajectory.state import states_from_history
 
 HORIZON_STEPS = 80  # 8 s at 0.1 s
-NUMPY_MODELS = ("kalman", "constant_velocity")
-INTENTION_MODELS = ("junction_exit", "lane_sequence")
 
 
 class Rasterizer:
@@ -102,8 +101,7 @@ class OnnxTrajectory:
 
 class NumpyTrajectory:
     def __init__(self, doc: dict) -> None:
-        from core.models.registry import model_class  # the analytic baselines import no torch
-
+        # The analytic families' modules import no torch.
         self.model = model_class(doc["model"]).load_document(doc)
 
     def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
@@ -117,12 +115,10 @@ class OnnxClasses:
     def __init__(self, name: str, graph: bytes, signature: dict, doc: dict, threads: int | None = None) -> None:
         self.session = ort_session(graph, threads)
         self.history_steps = int(signature["inputs"][0]["shape"][1])
-        points = int(doc["config"].get("lane_points", 10))
-        self.build = (lambda f: exit_inputs(f["junction"])) if name == "junction_exit" else \
-            (lambda f: lane_sequence_inputs(f["lane_sequence"], points))
+        self.build, self.config = family(name).candidate_builder(), doc["config"]
 
     def probabilities(self, rows: FrameRows) -> np.ndarray:
-        candidates, mask = self.build(rows.scene.features)
+        candidates, mask = self.build(rows.scene.features, self.config)
         (p,) = self.session.run(None, {"history": history_window(rows.history.columns, self.history_steps),
                                        "candidates": candidates, "mask": mask})
         p = p.astype(np.float64)

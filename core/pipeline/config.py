@@ -8,7 +8,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from core.checks import number, numbers
+from core.checks import number
 from core.errors import ConfigError
 from core.evaluation.metrics import EvaluationConfig
 from core.features.annotate import AnnotateConfig
@@ -18,22 +18,7 @@ from core.labels.config import LabelConfig
 from core.models.registry import DEFAULT_MODELS, model_config
 from core.onboard.dispatch import DispatchConfig
 from core.trajectory.config import GenerationConfig
-from core.tuning.config import AutoTuneConfig
-
-
-@dataclass(frozen=True, slots=True)
-class TuneConfig:
-    # Candidate KF process-noise densities (m²/s³); the best on held-in logs wins.
-    kalman_process_noise_grid: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0)
-    max_windows: int = 20000
-    horizon_s: float = 3.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        numbers("tune", "kalman_process_noise_grid", self.kalman_process_noise_grid, 0.0, 1e6, open_lo=True)
-        number("tune", "max_windows", self.max_windows, 1, 10_000_000, integer=True)
-        number("tune", "horizon_s", self.horizon_s, 0.0, 10.0, open_lo=True)
-        number("tune", "seed", self.seed, 0, 2**32 - 1, integer=True)
+from core.tuning.config import AutoTuneConfig, TuneConfig
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,12 +11,11 @@ from typing import Any
 import numpy as np
 
 from core.errors import ConfigError
-from core.evaluation.metrics import evaluate_predictions, horizon_metrics, select_windows
+from core.evaluation.metrics import evaluate_predictions, select_windows
 from core.evaluation.uncertainty import gaussian_metrics
 from core.features.table import FeatureTable
 from core.models.base import OutputKind, PredictionModel, TrainingData
-from core.models.kalman import KalmanModel
-from core.models.registry import model_class
+from core.models.registry import family, model_class
 from core.pipeline.config import JobConfig
 
 Progress = Callable[[float, dict[str, Any]], None]
@@ -145,35 +144,13 @@ def _sub_progress(progress: Progress, index: int, count: int, name: str) -> Prog
 def tune_models(
     cfg: JobConfig, models: dict[str, PredictionModel], data: TrainingData, progress: Progress = _noop
 ) -> dict[str, Any]:
-    """Tune what each model exposes for tuning on held-in data; returns what was chosen and why."""
+    """Tune what each model family tunes on held-in data (its registry tune hook); returns what was
+    chosen and why, per model."""
     report: dict[str, Any] = {}
-    kf = models.get(KalmanModel.name)
-    if kf is None:
-        return report
-    steps = int(round(cfg.tune.horizon_s / cfg.annotate.step_s))
-    full = data.future_valid[:, :steps].all(axis=1)
-    idx = np.flatnonzero(full)
-    rng = np.random.default_rng(cfg.tune.seed)
-    if len(idx) > cfg.tune.max_windows:
-        idx = np.sort(rng.choice(idx, cfg.tune.max_windows, replace=False))
-    if len(idx) == 0:
-        return {KalmanModel.name: {"skipped": f"no training window has a full {cfg.tune.horizon_s} s future"}}
-    feats = {"history": {k: v[idx] for k, v in data.features["history"].items()}}
-    grid = []
-    for i, q in enumerate(cfg.tune.kalman_process_noise_grid):
-        kf.set_process_noise(q)
-        pred = kf.predict(feats, steps).points
-        m = horizon_metrics(pred, data.future_xy[idx], data.future_valid[idx], cfg.tune.horizon_s,
-                            cfg.annotate.step_s)
-        grid.append({"process_noise": q, "ade_m": m.ade_m, "fde_m": m.fde_m})
-        progress((i + 1) / len(cfg.tune.kalman_process_noise_grid), {"candidates_scored": i + 1})
-    best = min(grid, key=lambda g: g["ade_m"])
-    kf.set_process_noise(best["process_noise"])
-    edges = (min(cfg.tune.kalman_process_noise_grid), max(cfg.tune.kalman_process_noise_grid))
-    report[KalmanModel.name] = {"parameter": "process_noise", "objective": f"ADE {cfg.tune.horizon_s} s",
-                                "windows": int(len(idx)), "grid": grid, "chosen": best["process_noise"],
-                                # At an edge the optimum may lie outside the grid: widen it in the config.
-                                "at_grid_edge": best["process_noise"] in edges}
+    for name, model in models.items():
+        hook = family(name).tune_hook()
+        if hook is not None:
+            report[name] = hook(cfg.tune, cfg.annotate.step_s, model, data, progress)
     return report
 
 
@@ -221,14 +198,10 @@ def _evaluate_classes(model: PredictionModel, data: TrainingData) -> dict[str, A
 
     labels = data.labels[model.label_column]
     out = {"label": model.label_column, "model": class_metrics(model.predict_classes(data), labels)}
-    heuristic = CLASS_BASELINES.get(model.name)
+    heuristic = family(model.name).class_baseline
     if heuristic is not None:
         fn_name, sub = heuristic
         out["baseline"] = {"name": fn_name,
                            **class_metrics(getattr(class_heuristics, fn_name)(data.features[sub]), labels)}
     return out
 
-
-# The heuristic each class model is reported against, and the feature sub-key it reads.
-CLASS_BASELINES = {"junction_exit": ("nearest_exit_by_heading", "junction"),
-                   "lane_sequence": ("smallest_offset_sequence", "lane_sequence")}

@@ -1,4 +1,5 @@
-"""AutoTuneConfig: what the tune stage learns θ from, and how."""
+"""What the tune stage tunes on held-in data, and how: TuneConfig (the Kalman filter's process noise)
+and AutoTuneConfig (the trajectory cost weights θ)."""
 
 from __future__ import annotations
 
@@ -61,3 +62,18 @@ class AutoTuneConfig:
         number(s, "max_truth_speed_mps", self.max_truth_speed_mps, 0.0, 200.0, open_lo=True)
         number(s, "min_truth_ego_distance_m", self.min_truth_ego_distance_m, 0.0, 50.0)
         number(s, "seed", self.seed, 0, 2**32 - 1, integer=True)
+
+
+@dataclass(frozen=True, slots=True)
+class TuneConfig:
+    # Candidate KF process-noise densities (m²/s³); the best on held-in logs wins.
+    kalman_process_noise_grid: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0)
+    max_windows: int = 20000
+    horizon_s: float = 3.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        numbers("tune", "kalman_process_noise_grid", self.kalman_process_noise_grid, 0.0, 1e6, open_lo=True)
+        number("tune", "max_windows", self.max_windows, 1, 10_000_000, integer=True)
+        number("tune", "horizon_s", self.horizon_s, 0.0, 10.0, open_lo=True)
+        number("tune", "seed", self.seed, 0, 2**32 - 1, integer=True)

@@ -12,6 +12,7 @@ from core.evaluation.metrics import horizon_metrics
 from core.models.constant_velocity import ConstantVelocityModel
 from core.models.neural import onnx_export
 from core.models.neural.trajectory import LSTMModel, SemanticLSTMModel, SemanticLSTMUncertaintyModel
+from core.models.onnx_session import run_onnx
 from tests.core.models.neural_data import arc_rows
 
 FAST = {"epochs": 25, "hidden": 32, "embed": 16, "batch_size": 64, "learning_rate": 5e-3, "patience": 25}
@@ -58,7 +59,7 @@ def test_onnx_matches_torch(cls):
         model.net.eval()
         expected = model.net(*example).numpy()
     names = ["history", "raster"][: len(example)]
-    (got,) = onnx_export.run_onnx(model.artifacts()["model.onnx"], {n: t.numpy() for n, t in zip(names, example,
+    (got,) = run_onnx(model.artifacts()["model.onnx"], {n: t.numpy() for n, t in zip(names, example,
                                                                                                   strict=True)})
     assert got.shape == expected.shape == (3, 30, 5 if model.uncertainty else 2)
     np.testing.assert_allclose(got, expected, atol=1e-4, rtol=1e-4)
