@@ -12,10 +12,11 @@ from sqlalchemy.orm import Session
 
 from api.auth_limits import LIMITER
 from api.errors import ApiError, not_found
-from storage import repositories as repo
+from storage import scoped
 from storage.api_keys import authenticate
 from storage.db import session_scope
 from storage.models import Area
+from storage.scoped import AreaScope
 from storage.settings import Settings, get_settings
 
 
@@ -41,8 +42,10 @@ class Principal:
     role: str
     areas: tuple[str, ...]
 
-    def sees(self, area_name: str) -> bool:
-        return "*" in self.areas or area_name in self.areas
+    @property
+    def scope(self) -> AreaScope:
+        """What the key may read: every read of an area-owned row goes through storage/scoped.py with it."""
+        return AreaScope(self.areas)
 
     def require(self, *roles: str) -> None:
         if self.role not in roles:
@@ -94,7 +97,7 @@ PrincipalDep = Annotated[Principal, Depends(get_principal)]
 
 
 def visible_area(session: Session, principal: Principal, name: str) -> Area:
-    area = repo.area_by_name(session, name)
-    if area is None or not principal.sees(area.name):
+    area = scoped.area(session, principal.scope, name)
+    if area is None:
         raise not_found("area", name)
     return area

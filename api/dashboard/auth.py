@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 import api.dashboard.session as tokens
 from api.deps import Principal, SessionDep, SettingsDep
-from storage import repositories as repo
+from storage import scoped
 from storage.models import ApiKey, Area, Bundle, Job
 from storage.settings import Settings
 
@@ -63,23 +63,21 @@ def _missing(what: str, ident: str) -> PageError:
 
 
 def visible_area(session: Session, viewer: Principal, name: str) -> Area:
-    area = repo.area_by_name(session, name)
-    if area is None or not viewer.sees(area.name):
+    area = scoped.area(session, viewer.scope, name)
+    if area is None:
         raise _missing("area", name)
     return area
 
 
 def visible_job(session: Session, viewer: Principal, job_id: str) -> tuple[Job, Area]:
-    job = repo.job_by_id(session, job_id)
-    area = repo.area_by_id(session, job.area_id) if job else None
-    if job is None or area is None or not viewer.sees(area.name):
+    found = scoped.job(session, viewer.scope, job_id)
+    if found is None:
         raise _missing("job", job_id)
-    return job, area
+    return found
 
 
 def visible_bundle(session: Session, viewer: Principal, bundle_id: str) -> tuple[Bundle, Area]:
-    bundle = repo.bundle_by_id(session, bundle_id)
-    area = repo.area_by_id(session, bundle.area_id) if bundle else None
-    if bundle is None or area is None or not viewer.sees(area.name):
+    found = scoped.bundle(session, viewer.scope, bundle_id)
+    if found is None:
         raise _missing("bundle", bundle_id)
-    return bundle, area
+    return found

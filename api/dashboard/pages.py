@@ -14,6 +14,7 @@ from api.dashboard.templating import page
 from api.deps import SessionDep
 from api.services.jobs import job_public
 from storage import repositories as repo
+from storage import scoped
 
 router = APIRouter(prefix="/dashboard", include_in_schema=False)
 # Bundles never change, but what a key may see can: a browser may keep a plot, no shared cache may.
@@ -34,7 +35,8 @@ def area(area: str, request: Request, session: SessionDep, viewer: ViewerDep) ->
 @router.get("/jobs/{job_id}", name="dashboard_job")
 def job(job_id: str, request: Request, session: SessionDep, viewer: ViewerDep) -> Response:
     row, area_row = visible_job(session, viewer, job_id)
-    bundle = repo.bundle_by_id(session, row.bundle_id) if row.bundle_id else None
+    found = scoped.bundle(session, viewer.scope, row.bundle_id) if row.bundle_id else None
+    bundle = found[0] if found else None
     return page(request, "job.html", viewer, job=job_public(row, area_row.name), bundle=bundle,
                 terminal=row.state in views.TERMINAL)
 

@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 from api.deps import Principal
 from api.services.jobs import job_public
 from storage import repositories as repo
+from storage import scoped
 from storage.models import Area
 
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -17,9 +18,7 @@ TERMINAL = ("succeeded", "failed", "cancelled")
 
 def areas_overview(session: Session, viewer: Principal) -> list[dict[str, Any]]:
     out = []
-    for area in repo.list_areas(session):
-        if not viewer.sees(area.name):
-            continue
+    for area in scoped.areas(session, viewer.scope):
         logs = Counter(log.status for log in repo.list_logs(session, area.id))
         jobs = repo.list_jobs(session, area.id)
         latest, stable = repo.latest_bundle(session, area.id), repo.stable_bundle(session, area.id)

@@ -8,7 +8,7 @@ from sqlalchemy.exc import IntegrityError
 from api.deps import PrincipalDep, SessionDep, visible_area
 from api.errors import ApiError
 from api.schemas import AreaCreate, AreaPublic
-from storage import repositories as repo
+from storage import scoped
 from storage.models import Area
 
 router = APIRouter(prefix="/v1/areas", tags=["areas"])
@@ -17,8 +17,6 @@ router = APIRouter(prefix="/v1/areas", tags=["areas"])
 @router.post("", response_model=AreaPublic, status_code=201)
 def create_area(body: AreaCreate, session: SessionDep, principal: PrincipalDep) -> Area:
     principal.require("admin")
-    if repo.area_by_name(session, body.name) is not None:
-        raise ApiError(409, "conflict", f"area {body.name!r} already exists")
     area = Area(name=body.name, description=body.description, geofence=[list(p) for p in body.geofence],
                 origin_lat=body.origin_lat, origin_lon=body.origin_lon, topics=body.topics.model_dump())
     session.add(area)
@@ -32,7 +30,7 @@ def create_area(body: AreaCreate, session: SessionDep, principal: PrincipalDep) 
 
 @router.get("", response_model=list[AreaPublic])
 def list_areas(session: SessionDep, principal: PrincipalDep) -> list[Area]:
-    return [a for a in repo.list_areas(session) if principal.sees(a.name)]
+    return scoped.areas(session, principal.scope)
 
 
 @router.get("/{area}", response_model=AreaPublic)

@@ -14,7 +14,7 @@ from api.errors import ApiError, not_found
 from api.schemas import BundlePublic, ChannelEventPublic, PromoteRequest, RollbackRequest, SigningKeyPublic
 from core.bundles.signing import ALGORITHM
 from core.bundles.verify import signed_latest
-from storage import artifact_keys
+from storage import artifact_keys, scoped
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.models import Bundle
@@ -87,11 +87,10 @@ def latest_bundle(
 
 
 def _visible_bundle(session, principal: Principal, bundle_id: str) -> tuple[Bundle, str]:  # noqa: ANN001
-    bundle = repo.bundle_by_id(session, bundle_id)
-    area = repo.area_by_id(session, bundle.area_id) if bundle else None
-    if bundle is None or area is None or not principal.sees(area.name):
+    found = scoped.bundle(session, principal.scope, bundle_id)
+    if found is None:
         raise not_found("bundle", bundle_id)
-    return bundle, area.name
+    return found[0], found[1].name
 
 
 @area_router.get("/channels", response_model=list[ChannelEventPublic])
@@ -110,9 +109,10 @@ def promote(area: str, bundle_id: str, body: PromoteRequest, request: Request, s
     """Make a bundle of the area stable by hand (admin), whatever the automatic comparison said."""
     principal.require("admin")
     row_area = visible_area(session, principal, area)
-    bundle = repo.bundle_by_id(session, bundle_id)
-    if bundle is None or bundle.area_id != row_area.id:
+    found = scoped.bundle(session, principal.scope, bundle_id, row_area.id)
+    if found is None:
         raise not_found("bundle", bundle_id)
+    bundle = found[0]
     _require_installable(bundle)
     repo.record_channel_event(session, row_area.id, bundle.id, "stable", "promoted", body.reason, principal.key_id)
     return _public(request, bundle, row_area.name, session=session)
@@ -126,11 +126,12 @@ def rollback(area: str, body: RollbackRequest, request: Request, session: Sessio
     row_area = visible_area(session, principal, area)
     current = repo.stable_bundle(session, row_area.id)
     if body.bundle_id is not None:
-        target = repo.bundle_by_id(session, body.bundle_id)
-        if target is None or target.area_id != row_area.id:
+        found = scoped.bundle(session, principal.scope, body.bundle_id, row_area.id)
+        if found is None:
             raise not_found("bundle", body.bundle_id)
+        target = found[0]
     else:
-        target = _previous_stable(session, row_area.id, current)
+        target = _previous_stable(session, principal, row_area.id, current)
         if target is None:
             raise ApiError(409, "nothing_to_roll_back_to", f"area {area} has no earlier stable bundle")
     _require_installable(target)
@@ -138,7 +139,8 @@ def rollback(area: str, body: RollbackRequest, request: Request, session: Sessio
     return _public(request, target, row_area.name, session=session)
 
 
-def _previous_stable(session, area_id: str, current: Bundle | None) -> Bundle | None:  # noqa: ANN001
+def _previous_stable(session, principal: Principal, area_id: str,  # noqa: ANN001
+                     current: Bundle | None) -> Bundle | None:
     """The bundle stable before the current one, skipping every bundle a rollback already left: rolling
     back twice goes further back, never forward to the bundle just rolled away from."""
     stable_events = [e for e in repo.channel_history(session, area_id) if e.channel == "stable"]
@@ -149,7 +151,8 @@ def _previous_stable(session, area_id: str, current: Bundle | None) -> Bundle | 
         before = e.bundle_id
     for e in reversed(stable_events):
         if (current is None or e.bundle_id != current.id) and e.bundle_id not in left:
-            return repo.bundle_by_id(session, e.bundle_id)
+            found = scoped.bundle(session, principal.scope, e.bundle_id, area_id)
+            return None if found is None else found[0]
     return None
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 from fastapi.concurrency import run_in_threadpool
+from sqlalchemy.orm import Session
 
 from api.deps import (
     Credentials,
@@ -19,6 +20,7 @@ from api.errors import not_found
 from api.schemas import JobCreate, JobPublic
 from api.services import jobs as service
 from storage import repositories as repo
+from storage import scoped
 from storage.db import session_scope
 from storage.models import Job
 from storage.settings import Settings
@@ -43,12 +45,11 @@ def list_jobs(area: str, session: SessionDep, principal: PrincipalDep) -> list[J
     return [service.job_public(j, row_area.name) for j in repo.list_jobs(session, row_area.id)]
 
 
-def _visible_job(session, principal: Principal, job_id: str) -> tuple[Job, str]:  # noqa: ANN001
-    job = repo.job_by_id(session, job_id)
-    area = repo.area_by_id(session, job.area_id) if job else None
-    if job is None or area is None or not principal.sees(area.name) or principal.role == "vehicle":
+def _visible_job(session: Session, principal: Principal, job_id: str) -> tuple[Job, str]:
+    found = scoped.job(session, principal.scope, job_id) if principal.role != "vehicle" else None
+    if found is None:
         raise not_found("job", job_id)
-    return job, area.name
+    return found[0], found[1].name
 
 
 @router.get("/{job_id}", response_model=JobPublic)

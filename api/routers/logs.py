@@ -22,6 +22,7 @@ from api.services.ingest_limit import ingest_limiter
 from api.services.logs import register_log
 from api.services.uploads import spool_upload
 from storage import repositories as repo
+from storage import scoped
 from storage.db import session_scope
 from storage.models import DriveLogRecord
 from storage.settings import Settings
@@ -84,7 +85,7 @@ def list_logs(
 def get_log(area: str, log_id: str, session: SessionDep, principal: PrincipalDep) -> DriveLogRecord:
     principal.require("admin", "uploader")
     row_area = visible_area(session, principal, area)
-    row = repo.log_by_id(session, log_id)
-    if row is None or row.area_id != row_area.id:
+    row = scoped.logs(session, principal.scope, row_area.id, [log_id]).get(log_id)
+    if row is None:
         raise not_found("log", log_id)
     return row

@@ -14,19 +14,21 @@ from core.errors import ConfigError
 from core.pipeline.config import job_config
 from core.pipeline.spec import JobSpec
 from storage import repositories as repo
-from storage.models import Area, Bundle, Job, JobStage, JobStagePart
+from storage import scoped
+from storage.models import Area, Job, JobStage, JobStagePart
+from storage.scoped import AreaScope
 from storage.settings import Settings
 from workers.pipeline import BrokerUnavailable, RestartRefused, enqueue_or_fail, restart_job
 from workers.stage_registry import per_log_stages, plan_stages
 
 
-def _split(session: Session, area: Area, body: JobCreate) -> tuple[list[str], list[str]]:
+def _split(session: Session, scope: AreaScope, area: Area, body: JobCreate) -> tuple[list[str], list[str]]:
     valid = {r.id: r for r in repo.list_logs(session, area.id, status="valid")}
     chosen = body.log_ids if body.log_ids is not None else sorted(valid, key=lambda i: valid[i].sha256)
-    rows = repo.logs_by_ids(session, list(chosen) + list(body.eval_log_ids or []))
+    rows = scoped.logs(session, scope, area.id, list(chosen) + list(body.eval_log_ids or []))
     for log_id in list(chosen) + list(body.eval_log_ids or []):
         row = rows.get(log_id)
-        if row is None or row.area_id != area.id:
+        if row is None:
             raise ApiError(422, "invalid_job", f"log {log_id!r} is not a log of area {area.name!r}")
         if row.status != "valid":
             raise ApiError(422, "invalid_job", f"log {log_id!r} is {row.status}, not valid"
@@ -52,22 +54,20 @@ def _stages(requested: list[str] | None) -> list[str]:
         raise ApiError(422, "invalid_job", e.message) from e
 
 
-def _warm_start(session: Session, body: JobCreate, principal: Principal | None) -> str | None:
+def _warm_start(session: Session, scope: AreaScope, body: JobCreate) -> str | None:
     if body.warm_start_bundle_id is None:
         return None
-    bundle = session.get(Bundle, body.warm_start_bundle_id)
-    source = session.get(Area, bundle.area_id) if bundle is not None else None
-    if bundle is None or source is None or (principal is not None and not principal.sees(source.name)):
+    found = scoped.bundle(session, scope, body.warm_start_bundle_id)
+    if found is None:
         raise not_found("bundle", body.warm_start_bundle_id)
-    return bundle.id
+    return found[0].id
 
 
-def create_job(session: Session, settings: Settings, area: Area, body: JobCreate,
-               principal: Principal | None = None) -> Job:
+def create_job(session: Session, settings: Settings, area: Area, body: JobCreate, principal: Principal) -> Job:
     stages = _stages(body.stages)
-    warm = _warm_start(session, body, principal)
+    warm = _warm_start(session, principal.scope, body)
     cfg = job_config(body.models, body.config)
-    train_ids, eval_ids = _split(session, area, body)
+    train_ids, eval_ids = _split(session, principal.scope, area, body)
     latest_map = repo.latest_map(session, area.id)
     spec = JobSpec(tuple(train_ids), tuple(eval_ids), tuple(stages), cfg.as_dict(),
                    latest_map.id if latest_map else None, warm)

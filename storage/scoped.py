@@ -1,0 +1,62 @@
+"""Reads of area-owned rows on behalf of a caller: the one place that enforces area scope.
+
+Every read the API and the dashboard make of an area, a log, a job or a bundle by name or id goes
+through these queries, with the caller's AreaScope inside the statement (as Polar's
+`get_readable_statement(auth_subject)` does). A row outside the scope is not found, exactly like a row
+that does not exist, so a key never learns what else exists. Rows reached from a scoped area (its logs,
+jobs, bundles by area id) are in scope by construction. tests/api/test_scope_single_path.py checks that
+the API reads area-owned rows no other way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from sqlalchemy import ColumnElement, select, true
+from sqlalchemy.orm import Session
+
+from storage.models import Area, Bundle, DriveLogRecord, Job
+
+ALL_AREAS = "*"
+
+
+@dataclass(frozen=True, slots=True)
+class AreaScope:
+    """The area names a caller may see; "*" sees every area."""
+
+    areas: tuple[str, ...]
+
+    def clause(self) -> ColumnElement[bool]:
+        return true() if ALL_AREAS in self.areas else Area.name.in_(self.areas)
+
+
+def areas(session: Session, scope: AreaScope) -> list[Area]:
+    return list(session.scalars(select(Area).where(scope.clause()).order_by(Area.name)))
+
+
+def area(session: Session, scope: AreaScope, name: str) -> Area | None:
+    return session.scalar(select(Area).where(Area.name == name, scope.clause()))
+
+
+def job(session: Session, scope: AreaScope, job_id: str) -> tuple[Job, Area] | None:
+    row = session.execute(select(Job, Area).join(Area, Job.area_id == Area.id)
+                          .where(Job.id == job_id, scope.clause())).first()
+    return None if row is None else (row[0], row[1])
+
+
+def bundle(session: Session, scope: AreaScope, bundle_id: str,
+           area_id: str | None = None) -> tuple[Bundle, Area] | None:
+    """A bundle in scope; with `area_id`, only a bundle of that area."""
+    q = select(Bundle, Area).join(Area, Bundle.area_id == Area.id).where(Bundle.id == bundle_id, scope.clause())
+    if area_id is not None:
+        q = q.where(Bundle.area_id == area_id)
+    row = session.execute(q).first()
+    return None if row is None else (row[0], row[1])
+
+
+def logs(session: Session, scope: AreaScope, area_id: str, ids: Sequence[str]) -> dict[str, DriveLogRecord]:
+    """The logs among `ids` that belong to area `area_id` (in scope); the others are absent."""
+    q = (select(DriveLogRecord).join(Area, DriveLogRecord.area_id == Area.id)
+         .where(DriveLogRecord.id.in_(list(ids)), DriveLogRecord.area_id == area_id, scope.clause()))
+    return {r.id: r for r in session.scalars(q)}
