@@ -15,6 +15,7 @@ from api.deps import SessionDep
 from api.services.jobs import job_public
 from storage import repositories as repo
 from storage import scoped
+from workers.stage_registry import STAGES
 
 router = APIRouter(prefix="/dashboard", include_in_schema=False)
 # Bundles never change, but what a key may see can: a browser may keep a plot, no shared cache may.
@@ -38,7 +39,7 @@ def job(job_id: str, request: Request, session: SessionDep, viewer: ViewerDep) -
     found = scoped.bundle(session, viewer.scope, row.bundle_id) if row.bundle_id else None
     bundle = found[0] if found else None
     return page(request, "job.html", viewer, job=job_public(row, area_row.name), bundle=bundle,
-                terminal=row.state in views.TERMINAL)
+                terminal=row.state in views.TERMINAL, stage_summaries={st.name: st.summary for st in STAGES})
 
 
 @router.get("/jobs/{job_id}/progress", name="dashboard_job_progress")

@@ -14,6 +14,7 @@ from markupsafe import escape
 
 from tests.api.conftest import auth
 from tests.dashboard.conftest import AREA, browser_for, login
+from workers.stage_registry import stage as declared_stage
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +56,7 @@ def test_the_job_page_has_a_progress_bar_per_stage_and_its_poll_document(admin, 
     page = admin.get(f"/dashboard/jobs/{job['id']}").text
     for stage in job["stages"]:
         assert f'data-stage="{stage["name"]}"' in page
+        assert str(escape(declared_stage(stage["name"]).summary)) in page  # what it does, from the registry
     assert page.count("<progress") == len(job["stages"]) + 1  # one per stage and the job's
     assert 'data-progress-url="/dashboard/jobs/' in page and "/dashboard/static/job.js" in page
     polled = admin.get(f"/dashboard/jobs/{job['id']}/progress").json()
