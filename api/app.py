@@ -10,8 +10,8 @@ from fastapi import FastAPI
 
 from api.dashboard.install import install_dashboard
 from api.errors import install_error_handlers
-from api.metrics import RequestTimer
-from api.routers import areas, bundles, health, jobs, logs, maps, metrics
+from api.prometheus import RequestTimer
+from api.routers import areas, bundles, health, jobs, logs, maps, prometheus
 from api.security_headers import SecurityHeaders
 
 DESCRIPTION = """Fleetcast turns drive logs of a geo-fenced area into evaluated, versioned trajectory-prediction
@@ -35,7 +35,7 @@ def create_app() -> FastAPI:
     install_error_handlers(app)
     app.add_middleware(SecurityHeaders)
     app.add_middleware(RequestTimer)
-    for module in (health, metrics, areas, maps, logs, bundles):
+    for module in (health, prometheus, areas, maps, logs, bundles):
         for name in ("router", "upload_router", "area_router", "keys_router"):
             if hasattr(module, name):
                 app.include_router(getattr(module, name))

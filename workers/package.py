@@ -23,7 +23,7 @@ from storage.db import session_scope
 from storage.models import Bundle
 from storage.raster_cache import static_layer
 from storage.settings import get_settings
-from storage.signing import signing_key
+from storage.signing_keys import signing_key
 from workers.context import AreaMap, StageContext
 from workers.feature_stages import scene_tables
 from workers.model_store import load_models

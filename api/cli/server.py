@@ -84,7 +84,7 @@ def serve(
     if token:
         console.print(f"[bold yellow]Admin API key (shown once, also in {settings.bootstrap_admin_key_file}):")
         print(token, flush=True)  # plain print: a terminal-width wrap must never split the key
-    from storage.signing import signing_key
+    from storage.signing_keys import signing_key
 
     key = signing_key(settings)  # generated now on a first start, so vehicles can be provisioned
     console.print(f"bundle signing key {key.key_id} (provision vehicles with `fleetcast signing-keys --out K.pem`)")

@@ -3,7 +3,7 @@ expiring token that names the key's id, never the key itself. Every request re-r
 revoked key loses the dashboard at once; the token only says which key logged in and when.
 
 The signing secret is the `dashboard_secret` setting, or one generated on first use into the home
-directory, race-free like the bundle signing key (storage/signing.py): the API processes may all start
+directory, race-free like the bundle signing key (storage/signing_keys.py): the API processes may all start
 first, so it is written to a temporary file and published with a hard link, and a loser reads the
 winner's secret. Readable by its owner only.
 """

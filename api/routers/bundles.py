@@ -18,7 +18,7 @@ from storage import artifact_keys, scoped
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.models import Bundle
-from storage.signing import rotation_records, signing_key
+from storage.signing_keys import rotation_records, signing_key
 
 area_router = APIRouter(prefix="/v1/areas/{area}/bundles", tags=["bundles"])
 router = APIRouter(prefix="/v1/bundles", tags=["bundles"])

@@ -21,7 +21,7 @@ from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from storage.db import session_scope
-from storage.pipeline_metrics import pipeline_snapshot
+from storage.pipeline_state import pipeline_snapshot
 
 REGISTRY = CollectorRegistry()
 REQUEST_SECONDS = Histogram(

@@ -1,4 +1,4 @@
-"""`GET /metrics`: the Prometheus exposition (api/metrics.py), for admin keys: queue depths and job
+"""`GET /metrics`: the Prometheus exposition (api/prometheus.py), for admin keys: queue depths and job
 outcomes describe the whole fleet's traffic."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
 from api.deps import PrincipalDep
-from api.metrics import render
+from api.prometheus import render
 
 router = APIRouter(tags=["operations"])
 

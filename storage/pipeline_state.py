@@ -1,5 +1,5 @@
 """What the pipeline's state looks like right now, from the database and the broker: the numbers the
-API's Prometheus endpoint exports (api/metrics.py). Workers run in other processes and on other
+API's Prometheus endpoint exports (api/prometheus.py). Workers run in other processes and on other
 machines, so the database they all write to is where jobs, stages and outcomes are counted."""
 
 from __future__ import annotations
