@@ -12,6 +12,7 @@ from celery.exceptions import Ignore, SoftTimeLimitExceeded
 from core.errors import ConfigError, FleetcastError, LogRejected
 from core.logs.contract import Topics
 from core.logs.reader import log_stats, read_log
+from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import StorageError, get_blob_store
 from storage.db import session_scope
@@ -206,7 +207,8 @@ def finish_stage_parts(results: list[str], job_id: str, stage: str, run: int, la
         if _live(s, job_id, run) is None:
             raise Ignore()
         _, counters = _parts_counters(s, job_id, stage)
-        finished = repo.finish_stage(s, job_id, stage, "succeeded", run, counters=counters, output_key="features/")
+        finished = repo.finish_stage(s, job_id, stage, "succeeded", run, counters=counters,
+                                     output_key=f"{artifact_keys.FEATURES_PREFIX}/")
         if finished and last:
             repo.set_job_state(s, job_id, "succeeded", only_from=("running",), run=run)
     log.info("stage succeeded: all %d parts done", len(results))
