@@ -13,11 +13,10 @@ import hashlib
 from collections.abc import Mapping, Sequence
 
 from core import __version__ as code_version
+from core.labels.annotate import MAP_SUB_KEYS
 from core.pipeline.config import JobConfig, config_hash
 
 FEATURES_PREFIX = "features"
-# Sub-keys derived from the area's map (docs/feature-store.md): one annotation pass makes all three.
-MAP_SUB_KEYS = ("scene", "lane_sequence", "junction")
 
 
 # Uploads

@@ -11,11 +11,10 @@ from core.features.annotate import annotate_tracks
 from core.features.history import extract_history
 from core.features.pedestrian import extract_pedestrian_neighbourhood
 from core.features.table import FeatureTable
-from core.labels import annotate_with_features
+from core.labels import MAP_SUB_KEYS, annotate_with_features
 from core.logs.contract import DriveLog
 from core.logs.tracks import tracks_from_log
 from storage import repositories as repo
-from storage.artifact_keys import MAP_SUB_KEYS
 from storage.db import session_scope
 from workers.context import LogRef, StageContext
 

@@ -2,13 +2,14 @@
 labels, scenario and priority, and the vector features of the lane-sequence and exit models
 (docs/annotation.md). One module per label family; `annotate_labels` runs them all on a log."""
 
-from core.labels.annotate import Annotation, annotate_labels, annotate_with_features
+from core.labels.annotate import MAP_SUB_KEYS, Annotation, annotate_labels, annotate_with_features
 from core.labels.classes import N_SECTORS, Behaviour, Priority, Relation, Scenario, Special
 from core.labels.config import LabelConfig
 from core.labels.statistics import label_statistics
 from core.labels.table import LabelTable, SideTable
 
 __all__ = [
+    "MAP_SUB_KEYS",
     "N_SECTORS",
     "Annotation",
     "Behaviour",

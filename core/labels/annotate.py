@@ -26,6 +26,9 @@ from core.maps.index import MapIndex
 from core.maps.model import LaneGraph
 
 DEFAULT_CONFIG = LabelConfig()  # frozen, so one shared default is safe
+# The feature-store sub-keys that exist only where an area has a map: one annotate_with_features pass
+# makes all three (Annotation.labels, .lane_features, .exit_features; docs/feature-store.md).
+MAP_SUB_KEYS = ("scene", "lane_sequence", "junction")
 
 
 @dataclass(slots=True)

@@ -14,6 +14,7 @@ from core.errors import ConfigError
 from core.evaluation.metrics import evaluate_predictions, select_windows
 from core.evaluation.uncertainty import gaussian_metrics
 from core.features.table import FeatureTable
+from core.labels.annotate import MAP_SUB_KEYS
 from core.models.base import OutputKind, PredictionModel, TrainingData
 from core.models.registry import family, model_class
 from core.pipeline.config import JobConfig
@@ -83,10 +84,6 @@ def _side_sequences(scenes: list[FeatureTable] | None) -> list[list[list[int]]] 
 
 def build_models(cfg: JobConfig) -> dict[str, PredictionModel]:
     return {name: model_class(name).from_overrides(cfg.model_overrides.get(name)) for name in cfg.models}
-
-
-# Feature sub-keys that exist only where the job's area has a map (docs/feature-store.md).
-MAP_SUB_KEYS = frozenset({"junction", "lane_sequence", "scene"})
 
 
 def skip_reason(model: PredictionModel, data: TrainingData) -> str | None:
