@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.models.inputs import POSITION_SCALE_M, history_inputs
+from core.models.neural.configs import LaneSequenceConfig
 
 POINT_CHANNELS = ("forward", "left", "cos_heading_diff", "sin_heading_diff", "curvature", "valid")
 OFFSET_CHANNELS = ("lateral", "cos_heading_diff", "sin_heading_diff")
@@ -70,4 +71,5 @@ def exit_candidates(features: dict[str, dict[str, np.ndarray]], config: dict) ->
 
 def lane_sequence_candidates(features: dict[str, dict[str, np.ndarray]],
                              config: dict) -> tuple[np.ndarray, np.ndarray]:
-    return lane_sequence_inputs(features["lane_sequence"], int(config.get("lane_points", 10)))
+    points = int(config.get("lane_points", LaneSequenceConfig.lane_points))
+    return lane_sequence_inputs(features["lane_sequence"], points)
