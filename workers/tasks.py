@@ -22,6 +22,7 @@ from workers.context import load_context
 from workers.heartbeat import heartbeat
 from workers.progress import JobCancelled
 from workers.reaper import clean_temporaries
+from workers.stage_registry import STAGES
 from workers.stage_registry import stage as declared_stage
 
 log = logging.getLogger("fleetcast.workers")
@@ -30,6 +31,14 @@ log = logging.getLogger("fleetcast.workers")
 def _remove_dead_temporaries(**_: object) -> None:
     # A worker killed mid-write on this host left its temporary files; they are named by their owner.
     clean_temporaries(get_settings())
+
+
+@signals.worker_init.connect
+def _load_stage_bodies(**_: object) -> None:
+    # Once, in the worker's main process before its pool forks: the children share the loaded stage code
+    # (and PyTorch) instead of each importing it on its first task.
+    for declared in STAGES:
+        declared.function()
 
 
 @celery_app.task(name="fleetcast.validate_log", bind=True, acks_late=True, reject_on_worker_lost=True,
