@@ -32,7 +32,7 @@ from core.evaluation.pedestrian_protocol import (
     scene_tables,
 )
 from core.importers.eth_ucy import import_eth_ucy
-from core.models.neural.pedestrian import PedestrianConfig, PedestrianModel
+from core.models.pedestrian.model import PedestrianConfig, PedestrianModel
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared/data/eth-ucy"
 

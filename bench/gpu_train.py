@@ -31,8 +31,8 @@ from core.logs.contract import Topics  # noqa: E402
 from core.logs.reader import read_log  # noqa: E402
 from core.logs.tracks import tracks_from_log  # noqa: E402
 from core.maps.io import load_map  # noqa: E402
+from core.models.lstm.model import SemanticLSTMModel, TrajectoryDataset  # noqa: E402
 from core.models.neural.training import pick_device, to_device  # noqa: E402
-from core.models.neural.trajectory import SemanticLSTMModel, TrajectoryDataset  # noqa: E402
 from core.pipeline.config import JobConfig  # noqa: E402
 from core.pipeline.steps import windows_for  # noqa: E402
 from core.raster import RasterConfig, render_static_layer  # noqa: E402

@@ -61,27 +61,26 @@ class ModelFamily:
         return _load(self.tune) if self.tune else None
 
 
-_NEURAL = "core.models.neural"
 FAMILIES: tuple[ModelFamily, ...] = (
     ModelFamily("constant_velocity", "core.models.constant_velocity:ConstantVelocityModel", NUMPY_TRAJECTORY,
                 baseline=True),
     ModelFamily("kalman", "core.models.kalman:KalmanModel", NUMPY_TRAJECTORY, baseline=True,
                 tune="core.tuning.kalman_noise:tune_process_noise"),
-    ModelFamily("lstm", f"{_NEURAL}.trajectory:LSTMModel", ONNX_TRAJECTORY, f"{_NEURAL}.configs:LSTMConfig"),
-    ModelFamily("semantic_lstm", f"{_NEURAL}.trajectory:SemanticLSTMModel", ONNX_TRAJECTORY,
-                f"{_NEURAL}.configs:SemanticLSTMConfig"),
-    ModelFamily("semantic_lstm_uncertainty", f"{_NEURAL}.trajectory:SemanticLSTMUncertaintyModel",
-                ONNX_TRAJECTORY, f"{_NEURAL}.configs:SemanticLSTMConfig"),
-    ModelFamily("junction_exit", f"{_NEURAL}.junction_exit:JunctionExitModel", ONNX_INTENTION,
-                f"{_NEURAL}.configs:JunctionExitConfig",
-                candidate_inputs="core.models.candidate_inputs:exit_candidates",
+    ModelFamily("lstm", "core.models.lstm.model:LSTMModel", ONNX_TRAJECTORY, "core.models.lstm.config:LSTMConfig"),
+    ModelFamily("semantic_lstm", "core.models.lstm.model:SemanticLSTMModel", ONNX_TRAJECTORY,
+                "core.models.lstm.config:SemanticLSTMConfig"),
+    ModelFamily("semantic_lstm_uncertainty", "core.models.lstm.model:SemanticLSTMUncertaintyModel", ONNX_TRAJECTORY,
+                "core.models.lstm.config:SemanticLSTMConfig"),
+    ModelFamily("junction_exit", "core.models.intentions.junction_exit:JunctionExitModel", ONNX_INTENTION,
+                "core.models.intentions.config:JunctionExitConfig",
+                candidate_inputs="core.models.intentions.inputs:exit_candidates",
                 class_baseline=("nearest_exit_by_heading", "junction")),
-    ModelFamily("lane_sequence", f"{_NEURAL}.lane_sequence:LaneSequenceModel", ONNX_INTENTION,
-                f"{_NEURAL}.configs:LaneSequenceConfig",
-                candidate_inputs="core.models.candidate_inputs:lane_sequence_candidates",
+    ModelFamily("lane_sequence", "core.models.intentions.lane_sequence:LaneSequenceModel", ONNX_INTENTION,
+                "core.models.intentions.config:LaneSequenceConfig",
+                candidate_inputs="core.models.intentions.inputs:lane_sequence_candidates",
                 class_baseline=("smallest_offset_sequence", "lane_sequence")),
-    ModelFamily("pedestrian", f"{_NEURAL}.pedestrian:PedestrianModel", ONNX_TRAJECTORY,
-                f"{_NEURAL}.configs:PedestrianConfig"),
+    ModelFamily("pedestrian", "core.models.pedestrian.model:PedestrianModel", ONNX_TRAJECTORY,
+                "core.models.pedestrian.config:PedestrianConfig"),
 )
 _BY_NAME = {f.name: f for f in FAMILIES}
 assert all(f.onboard in ONBOARD_KINDS for f in FAMILIES)

@@ -2,7 +2,7 @@
 
 - ONNX trajectory models (LSTM, semantic map + LSTM with and without uncertainty, pedestrian): their
   inputs are named by the bundle's signature and built by the functions training used
-  (core.models.inputs, core.models.pedestrian_inputs, and core.raster.render_raster for the map);
+  (core.models.inputs, core.models.pedestrian.inputs, and core.raster.render_raster for the map);
 - the analytic baselines (Kalman filter, constant velocity) in numpy;
 - the intention models (exit, lane sequence) through ONNX, as priors for
 - trajectory generation along the intentions, ranked with the area's tuned θ (core.trajectory).
@@ -18,7 +18,6 @@ import numpy as np
 from core.errors import BundleError
 from core.labels.lane_geometry import LaneGeometry
 from core.logs.contract import TYPE_CODES
-from core.models.candidate_inputs import history_window
 from core.models.extension import extend
 from core.models.inputs import (
     current_pose,
@@ -28,8 +27,9 @@ from core.models.inputs import (
     to_map_covariances,
     to_map_points,
 )
+from core.models.intentions.inputs import history_window
 from core.models.onnx_session import ort_session
-from core.models.pedestrian_inputs import neighbour_inputs
+from core.models.pedestrian.inputs import neighbour_inputs
 from core.models.registry import family, model_class
 from core.onboard.rows import FrameRows
 from core.raster.config import RasterConfig

@@ -22,7 +22,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from core.errors import ConfigError
-from core.models.neural.configs import TrainingConfig
+from core.models.neural.training_config import TrainingConfig
 
 Batch = dict[str, torch.Tensor]
 # loss_fn(module, batch) -> (mean loss over the batch's supervised elements, number of samples)

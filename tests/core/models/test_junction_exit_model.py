@@ -12,8 +12,8 @@ from core.evaluation.classification import class_metrics
 from core.labels.classes import N_SECTORS, Special
 from core.models.base import OutputKind, TrainingData
 from core.models.class_heuristics import nearest_exit_by_heading
-from core.models.neural.candidates import usable_rows
-from core.models.neural.junction_exit import JunctionExitModel
+from core.models.intentions.junction_exit import JunctionExitModel
+from core.models.intentions.model import usable_rows
 from core.models.onnx_session import run_onnx
 from tests.core.models.candidate_data import TINY, straight_history
 

@@ -12,7 +12,7 @@ from core.evaluation.classification import class_metrics
 from core.labels.classes import Special
 from core.models.base import OutputKind, TrainingData
 from core.models.class_heuristics import smallest_offset_sequence
-from core.models.neural.lane_sequence import LaneSequenceModel, lane_sequence_inputs
+from core.models.intentions.lane_sequence import LaneSequenceModel, lane_sequence_inputs
 from core.models.onnx_session import run_onnx
 from tests.core.models.candidate_data import TINY, straight_history
 

@@ -10,8 +10,8 @@ import torch
 from core.errors import ConfigError
 from core.evaluation.metrics import horizon_metrics
 from core.models.constant_velocity import ConstantVelocityModel
+from core.models.lstm.model import LSTMModel, SemanticLSTMModel, SemanticLSTMUncertaintyModel
 from core.models.neural import onnx_export
-from core.models.neural.trajectory import LSTMModel, SemanticLSTMModel, SemanticLSTMUncertaintyModel
 from core.models.onnx_session import run_onnx
 from tests.core.models.neural_data import arc_rows
 

@@ -19,14 +19,14 @@ from core.features.pedestrian import extract_pedestrian_neighbourhood
 from core.models.base import TrainingData
 from core.models.constant_velocity import ConstantVelocityModel
 from core.models.inputs import history_inputs
-from core.models.neural.pedestrian import (
+from core.models.onnx_session import run_onnx
+from core.models.pedestrian.inputs import neighbour_inputs
+from core.models.pedestrian.model import (
     PedestrianConfig,
     PedestrianModel,
     PedestrianNet,
     masked_distance,
 )
-from core.models.onnx_session import run_onnx
-from core.models.pedestrian_inputs import neighbour_inputs
 from tests.support import ArrayTrack
 
 STEP_NS = 100_000_000

@@ -16,12 +16,12 @@ import torch
 from core.bundles.archive import model_entries, write_bundle
 from core.maps.json_format import dump_lane_graph_json
 from core.models.constant_velocity import ConstantVelocityModel
+from core.models.intentions.junction_exit import JunctionExitModel
+from core.models.intentions.lane_sequence import LaneSequenceModel
 from core.models.kalman import KalmanModel
+from core.models.lstm.model import LSTMModel, SemanticLSTMUncertaintyModel
 from core.models.neural import onnx_export
-from core.models.neural.junction_exit import JunctionExitModel
-from core.models.neural.lane_sequence import LaneSequenceModel
-from core.models.neural.pedestrian import PedestrianModel
-from core.models.neural.trajectory import LSTMModel, SemanticLSTMUncertaintyModel
+from core.models.pedestrian.model import PedestrianModel
 from core.raster import RasterConfig, render_static_layer
 from core.sim import demo_map
 from core.trajectory.config import GenerationConfig

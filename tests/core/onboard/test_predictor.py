@@ -16,7 +16,7 @@ from core.bundles.archive import model_entries, write_bundle
 from core.features.history import HistoryConfig, extract_history
 from core.logs.tracks import tracks_from_log
 from core.models.kalman import KalmanModel
-from core.models.neural.trajectory import LSTMModel
+from core.models.lstm.model import LSTMModel
 from core.onboard.predictor import HORIZON_STEPS, Predictor
 from core.sim import simulate
 from tests.core.models.neural_data import arc_rows

@@ -7,7 +7,7 @@ takes a softmax over the available slots, once. Apollo's reference junction mode
 and has no mask; here masked slots get a large negative finite score, so a row with no candidate yields
 all-zero probabilities rather than NaN, in torch and in the exported ONNX graph alike.
 
-Inputs are built by numpy functions (core/models/candidate_inputs.py: `history_window` and each model's
+Inputs are built by numpy functions (core/models/intentions/inputs.py: `history_window` and each model's
 candidate builder) that training, evaluation and the onboard runtime share; the ONNX graph takes (history,
 candidates, mask) and returns probabilities.
 """
@@ -23,8 +23,8 @@ from torch import nn
 
 from core.errors import ConfigError
 from core.models.base import ClassPrediction, OutputKind, TrainingData, TrajectoryPrediction
-from core.models.candidate_inputs import history_window
 from core.models.inputs import HISTORY_CHANNELS
+from core.models.intentions.inputs import history_window
 from core.models.neural import onnx_export
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
@@ -180,9 +180,9 @@ class CandidateModel(TorchModel):
         h, k = self.config.history_steps, self.slots
         return {"inputs": [
             {"name": "history", "dtype": "float32", "shape": ["batch", h, len(HISTORY_CHANNELS)],
-             "channels": list(HISTORY_CHANNELS), "built_by": "core.models.candidate_inputs.history_window"},
+             "channels": list(HISTORY_CHANNELS), "built_by": "core.models.intentions.inputs.history_window"},
             {"name": "candidates", "dtype": "float32", "shape": ["batch", k, self.candidate_dim()],
-             "channels": self.candidate_channels(), "built_by": f"core.models.candidate_inputs.{self.input_builder}"},
+             "channels": self.candidate_channels(), "built_by": f"core.models.intentions.inputs.{self.input_builder}"},
             {"name": "mask", "dtype": "bool", "shape": ["batch", k]}],
             "outputs": [{"name": "probabilities", "dtype": "float32", "shape": ["batch", k],
                          "meaning": "masked softmax over the candidate slots; all zero for a row without one"}],

@@ -31,16 +31,16 @@ from core.models.inputs import (
     to_map_points,
     to_obstacle_points,
 )
+from core.models.lstm.net import masked_mse
 from core.models.neural import onnx_export
-from core.models.neural.configs import PEDESTRIAN_LOSSES, PedestrianConfig
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
     fit,
     training_fields,
 )
-from core.models.neural.trajectory_net import masked_mse
-from core.models.pedestrian_inputs import NEIGHBOUR_CHANNELS, neighbour_inputs
+from core.models.pedestrian.config import PEDESTRIAN_LOSSES, PedestrianConfig
+from core.models.pedestrian.inputs import NEIGHBOUR_CHANNELS, neighbour_inputs
 
 PREDICT_BATCH = 256
 PEDESTRIAN = TYPE_CODES["pedestrian"]
@@ -212,9 +212,9 @@ class PedestrianModel(TorchModel):
              "channels": list(HISTORY_CHANNELS), "built_by": "core.models.inputs.history_inputs"},
             {"name": "neighbours", "dtype": "float32", "shape": ["batch", k, hn, len(NEIGHBOUR_CHANNELS)],
              "channels": list(NEIGHBOUR_CHANNELS), "frame": "target pedestrian (x forward, y left), metres / 10",
-             "built_by": "core.models.pedestrian_inputs.neighbour_inputs"},
+             "built_by": "core.models.pedestrian.inputs.neighbour_inputs"},
             {"name": "neighbour_mask", "dtype": "float32", "shape": ["batch", k], "values": "1 occupied, 0 empty",
-             "built_by": "core.models.pedestrian_inputs.neighbour_inputs"},
+             "built_by": "core.models.pedestrian.inputs.neighbour_inputs"},
         ]
         outputs = [{"name": "trajectory", "dtype": "float32", "shape": ["batch", self.config.steps, 2],
                     "channels": ["x", "y"], "frame": "obstacle (x forward, y left), metres",

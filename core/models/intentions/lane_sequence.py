@@ -3,7 +3,7 @@ as Apollo's cruise model gives one per lane sequence.
 
 Each candidate is its centreline points ahead (docs/annotation.md, `lane_sequence` sub-key) and the
 obstacle's offset from it, encoded by an MLP shared across candidates and scored together with the
-obstacle's history encoding; a masked softmax over the K candidate slots (candidates.CandidateNet).
+obstacle's history encoding; a masked softmax over the K candidate slots (model.CandidateNet).
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from core.labels.config import LabelConfig
-from core.models.candidate_inputs import lane_sequence_channels, lane_sequence_inputs
-from core.models.neural.candidates import CandidateModel
-from core.models.neural.configs import LaneSequenceConfig
+from core.models.intentions.config import LaneSequenceConfig
+from core.models.intentions.inputs import lane_sequence_channels, lane_sequence_inputs
+from core.models.intentions.model import CandidateModel
 
 
 class LaneSequenceModel(CandidateModel):

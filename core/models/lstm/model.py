@@ -21,8 +21,9 @@ from core.models.inputs import (
     to_map_points,
     to_obstacle_points,
 )
+from core.models.lstm.config import LSTMConfig, SemanticLSTMConfig
+from core.models.lstm.net import TrajectoryNet, gaussian_nll, masked_mse
 from core.models.neural import onnx_export
-from core.models.neural.configs import LSTMConfig, SemanticLSTMConfig
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
@@ -30,7 +31,6 @@ from core.models.neural.training import (
     seed_everything,
     training_fields,
 )
-from core.models.neural.trajectory_net import TrajectoryNet, gaussian_nll, masked_mse
 from core.raster.source import SceneRasterSource, with_output_px
 
 PEDESTRIAN_TYPE = TYPE_CODES["pedestrian"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.models.inputs import POSITION_SCALE_M, history_inputs
-from core.models.neural.configs import LaneSequenceConfig
+from core.models.intentions.config import LaneSequenceConfig
 
 POINT_CHANNELS = ("forward", "left", "cos_heading_diff", "sin_heading_diff", "curvature", "valid")
 OFFSET_CHANNELS = ("lateral", "cos_heading_diff", "sin_heading_diff")

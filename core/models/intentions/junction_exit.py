@@ -1,15 +1,15 @@
 """The intersection-exit MLP (the paper's junction model): a probability per exit sector for an obstacle
 in or approaching a junction, over the up to 12 exits' features with their availability mask
-(candidates.py holds the network and training shared with the lane-sequence model)."""
+(model.py holds the network and training shared with the lane-sequence model)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from core.labels.classes import N_SECTORS
-from core.models.candidate_inputs import EXIT_CHANNELS, exit_inputs
-from core.models.neural.candidates import CandidateModel
-from core.models.neural.configs import JunctionExitConfig
+from core.models.intentions.config import JunctionExitConfig
+from core.models.intentions.inputs import EXIT_CHANNELS, exit_inputs
+from core.models.intentions.model import CandidateModel
 
 
 class JunctionExitModel(CandidateModel):

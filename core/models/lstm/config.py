@@ -1,0 +1,39 @@
+"""The LSTM families' configs: torch-free, so validating a job never imports the network."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from core.checks import number
+from core.models.neural.training_config import TrainingConfig
+
+
+@dataclass(frozen=True)
+class LSTMConfig(TrainingConfig):
+    steps: int = 30  # 3 s at step_s
+    step_s: float = 0.1
+    hidden: int = 128
+    embed: int = 64
+    velocity_prior: bool = True  # predict corrections to constant velocity (net.TrajectoryNet)
+
+    def __post_init__(self) -> None:
+        TrainingConfig.__post_init__(self)
+        number("models.lstm", "steps", self.steps, 1, 200, integer=True)
+        number("models.lstm", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
+        number("models.lstm", "hidden", self.hidden, 4, 4096, integer=True)
+        number("models.lstm", "embed", self.embed, 4, 4096, integer=True)
+
+
+@dataclass(frozen=True)
+class SemanticLSTMConfig(LSTMConfig):
+    batch_size: int = 32
+    map_dim: int = 128  # CNN feature concatenated with the decoder's hidden state
+    width_mult: float = 1.0  # MobileNetV2 width multiplier
+    raster_px: int = 224  # 224 by default; 400 is the paper's un-resized raster
+    init_weights: str | None = None  # optional local torchvision mobilenet_v2 state-dict file
+
+    def __post_init__(self) -> None:
+        LSTMConfig.__post_init__(self)
+        number("models.semantic_lstm", "map_dim", self.map_dim, 1, 4096, integer=True)
+        number("models.semantic_lstm", "width_mult", self.width_mult, 0.1, 4.0)
+        number("models.semantic_lstm", "raster_px", self.raster_px, 32, 1024, integer=True)
