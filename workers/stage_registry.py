@@ -10,11 +10,11 @@ Outputs are addressed by storage/artifact_keys.py, which is what lets a stage fi
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from core.entry_points import load
 from core.errors import ConfigError
 from storage.settings import Settings
 
@@ -34,8 +34,7 @@ class Stage:
         return settings.train_queue if self.train_queue else "cpu"
 
     def function(self) -> Callable[..., Any]:
-        module, attr = self.body.split(":")
-        return getattr(importlib.import_module(module), attr)
+        return load(self.body)
 
 
 STAGES: tuple[Stage, ...] = (

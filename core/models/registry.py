@@ -9,11 +9,11 @@ Adding a family: its package (config, network, model) and one entry below (docs/
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from core.entry_points import load as _load
 from core.errors import ConfigError
 from core.models.base import PredictionModel, build_config
 
@@ -22,11 +22,6 @@ ONNX_TRAJECTORY = "onnx_trajectory"  # an exported network: history (and raster 
 NUMPY_TRAJECTORY = "numpy_trajectory"  # an analytic model, from its JSON document
 ONNX_INTENTION = "onnx_intention"  # probabilities over candidate exits / lane sequences: generation's priors
 ONBOARD_KINDS = (ONNX_TRAJECTORY, NUMPY_TRAJECTORY, ONNX_INTENTION)
-
-
-def _load(location: str) -> Any:
-    module, attr = location.split(":")
-    return getattr(importlib.import_module(module), attr)
 
 
 @dataclass(frozen=True, slots=True)
