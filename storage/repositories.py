@@ -31,13 +31,6 @@ def area_by_id(session: Session, area_id: str) -> Area | None:
     return session.get(Area, area_id)
 
 
-def list_areas(session: Session, names: Sequence[str] | None = None) -> list[Area]:
-    q = select(Area).order_by(Area.name)
-    if names is not None:
-        q = q.where(Area.name.in_(list(names)))
-    return list(session.scalars(q))
-
-
 # Maps
 def latest_map(session: Session, area_id: str) -> MapVersion | None:
     return session.scalar(

@@ -22,6 +22,8 @@ from storage.feature_store import FeatureStore
 from storage.models import MapVersion
 from workers.progress import StageProgress
 
+_UNREAD = object()
+
 
 @dataclass(slots=True)
 class LogRef:
@@ -51,6 +53,8 @@ class StageContext:
     eval_logs: list[LogRef]
     blobs: BlobStore
     progress: StageProgress
+    # The job's map, read once per stage run: every log's keys and rows ask for it.
+    _area_map: AreaMap | None | object = _UNREAD
 
     @property
     def features(self) -> FeatureStore:
@@ -72,6 +76,11 @@ class StageContext:
 
     def area_map(self) -> AreaMap | None:
         """The map version the job was created with, or None when the area had no map then."""
+        if self._area_map is _UNREAD:
+            self._area_map = self._read_area_map()
+        return self._area_map  # type: ignore[return-value]
+
+    def _read_area_map(self) -> AreaMap | None:
         map_id = self.spec.map_version_id
         if not map_id:
             return None
