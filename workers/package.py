@@ -144,6 +144,13 @@ def _raster_entry(ctx: StageContext, models: dict, amap: AreaMap | None,
     return {"static_layer": RASTER_LAYER_PATH, "config": config.as_dict()}
 
 
+def _onboard(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
+    """The dispatch the vehicles run: the job's lists, ordered by its own report where it asks for
+    that (core.onboard.dispatch, DispatchConfig.ranked)."""
+    dispatch, rule = ctx.cfg.onboard.ranked(report["metrics"])
+    return {"dispatch": dispatch.as_dict(), "rule": rule}
+
+
 def _discard(ctx: StageContext, archive_key: str, report_key: str) -> None:
     """Remove artifacts of a bundle that was never published, so nothing is left orphaned."""
     for key in (archive_key, report_key, artifact_keys.bundle_samples(report_key),
@@ -186,7 +193,7 @@ def package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                 "training_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.train_logs],
                 "eval_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.eval_logs],
                 "models": entries, "trajectory_cost": trajectory_cost, "map": map_entry, "raster": raster_entry,
-                "onboard": {"dispatch": ctx.cfg.onboard.as_dict()},
+                "onboard": _onboard(ctx, report),
                 "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
             }
             archive = Path(tmp) / "bundle.tar"

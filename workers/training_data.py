@@ -32,6 +32,7 @@ def job_rows(ctx: StageContext, logs: list[LogRef], training: bool,
         scenes = [fs.get_labels("scene", log.sha256, h["scene"]) for log, h in zip(logs, hashes, strict=True)]
     data, _ = steps.windows_for(tables("history"), tables("labels"), ctx.cfg, extra=extra, scenes=scenes,
                                 training=training)
+    data.lane_graph = None if amap is None else amap.graph
     if amap is not None and any("semantic_map" in m.consumes for m in (models or {}).values()):
         data.rasters = _raster_source(ctx, logs, amap)
     return data

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from core.logs.reader import read_log
-from core.onboard.predictor import Predictor
+from core.onboard.predictor import ObstaclePrediction, Predictor
 from core.onboard.replay import Replay, replay
 
 console = Console()
@@ -25,7 +25,10 @@ _SCHEMA = {"type": "object", "properties": {
     "timestamp_ns": {"type": "integer"},
     "predictions": {"type": "array", "items": {"type": "object", "properties": {
         "track_id": {"type": "string"}, "model": {"type": "string"}, "probability": {"type": "number"},
-        "points": {"type": "array", "description": "[x, y] in the map frame every 0.1 s to 8 s"}}}}}}
+        "points": {"type": "array", "description": "[x, y] in the map frame every 0.1 s to 8 s"},
+        "modes": {"type": "array", "description": "a multi-modal model's K trajectories, most probable first, "
+                                                  "each as points; absent for a single-trajectory model"},
+        "mode_probabilities": {"type": "array", "items": {"type": "number"}}}}}}}
 
 
 def write_predictions(result: Replay, out: Path) -> None:
@@ -38,14 +41,21 @@ def write_predictions(result: Replay, out: Path) -> None:
             schema = writer.register_schema("fleetcast.Predictions", "jsonschema", json.dumps(_SCHEMA).encode())
             channel = writer.register_channel(PREDICTION_TOPIC, "json", schema)
             for stamp, preds in result.frames:
-                doc = {"timestamp_ns": stamp, "predictions": [
-                    {"track_id": p.track_id, "model": p.model, "probability": p.probability,
-                     "points": np.round(p.points, 3).tolist()} for p in preds]}
+                doc = {"timestamp_ns": stamp, "predictions": [_prediction(p) for p in preds]}
                 writer.add_message(channel, log_time=stamp, data=json.dumps(doc).encode(), publish_time=stamp)
             writer.finish()
         os.replace(tmp, out)
     finally:
         Path(tmp).unlink(missing_ok=True)
+
+
+def _prediction(p: ObstaclePrediction) -> dict:
+    doc = {"track_id": p.track_id, "model": p.model, "probability": p.probability,
+           "points": np.round(p.points, 3).tolist()}
+    if p.modes is not None:
+        doc["modes"] = np.round(p.modes, 3).tolist()
+        doc["mode_probabilities"] = np.round(p.mode_probabilities, 4).tolist()
+    return doc
 
 
 def replay_command(bundle: Path = typer.Argument(..., help="A bundle archive (as pulled)"),
@@ -61,11 +71,14 @@ def replay_command(bundle: Path = typer.Argument(..., help="A bundle archive (as
         print(json.dumps({"windows": result.windows, "metrics": result.metrics}, indent=1))
         return
     table = Table(title=f"Replay of {log.name}: {result.windows} evaluation windows, predictions in {out}")
-    for col in ("model", "horizon", "N", "ADE (m)", "FDE (m)"):
+    for col in ("model", "horizon", "N", "ADE (m)", "FDE (m)", "minADE6 (m)", "minFDE6 (m)", "MR6"):
         table.add_column(col)
+
+    def fmt(row: dict, key: str, spec: str = ".3f") -> str:
+        return "-" if row.get(key) is None else format(row[key], spec)
+
     for name, m in result.metrics.items():
         for row in m["overall"]:
-            table.add_row(name, f"{row['horizon_s']:g} s", str(row["count"]),
-                          "-" if row["ade_m"] is None else f"{row['ade_m']:.3f}",
-                          "-" if row["fde_m"] is None else f"{row['fde_m']:.3f}")
+            table.add_row(name, f"{row['horizon_s']:g} s", str(row["count"]), fmt(row, "ade_m"), fmt(row, "fde_m"),
+                          fmt(row, "min_ade6_m"), fmt(row, "min_fde6_m"), fmt(row, "miss_rate_6", ".1%"))
     console.print(table)

@@ -50,6 +50,39 @@ def grouped_table(metrics: dict[str, Any], key: str, title: str, horizon: float 
     return title, header, rows
 
 
+def multimodal_table(metrics: dict[str, Any], subset: str, title: str, horizon: float = 3.0) -> Table:
+    """Argoverse 2's figures: k = 1 (the most probable mode) and k = 6; a single-trajectory model has
+    one mode, so its k = 6 columns repeat k = 1 (core/evaluation/metrics.py)."""
+    header = ["model", "K", "minADE1", "minFDE1", "MR1", "minADE6", "minFDE6", "MR6", "brier-minFDE6", "N"]
+    rows = []
+    for name in _trajectory_models(metrics):
+        m = _at(metrics[name][subset], horizon)
+        if not m or not m["count"] or "min_fde6_m" not in m:
+            rows.append([name] + ["—"] * 8 + [str(m["count"] if m else 0)])
+            continue
+        rows.append([name, str(m["modes"]), _f(m["min_ade1_m"]), _f(m["min_fde1_m"]), f"{m['miss_rate_1']:.1%}",
+                     _f(m["min_ade6_m"]), _f(m["min_fde6_m"]), f"{m['miss_rate_6']:.1%}",
+                     _f(m["brier_min_fde6_m"]), str(m["count"])])
+    return title, header, rows
+
+
+def grouped_multimodal_table(metrics: dict[str, Any], key: str, title: str, horizon: float = 3.0) -> Table | None:
+    groups: list[str] = []
+    for name in _trajectory_models(metrics):
+        groups += [g for g in metrics[name].get(key, {}) if g not in groups]
+    if not groups:
+        return None
+    rows = []
+    for name in _trajectory_models(metrics):
+        cells = [name]
+        for g in groups:
+            m = _at(metrics[name].get(key, {}).get(g, []), horizon)
+            cells.append("—" if not m or not m["count"] or "min_fde6_m" not in m else
+                         f"{_f(m['min_fde6_m'])}/{m['miss_rate_6']:.0%} ({m['count']})")
+        rows.append(cells)
+    return title, ["model"] + [f"{g} minFDE6/MR6 (N)" for g in groups], rows
+
+
 def uncertainty_table(metrics: dict[str, Any]) -> Table | None:
     rows = []
     for name, res in metrics.items():
@@ -137,7 +170,12 @@ def report_tables(report: dict[str, Any]) -> list[Table]:
     tables: list[Table | None] = [
         table_one(metrics, "moving", "Table I — ADE/FDE (m), obstacles moving > 1 m in 3 s"),
         table_one(metrics, "overall", "Table I — ADE/FDE (m), all obstacles"),
+        multimodal_table(metrics, "moving", "Table I, multi-modal — Argoverse 2 metrics at 3 s (m; MR: minFDE > 2 m), "
+                                            "obstacles moving > 1 m in 3 s"),
+        multimodal_table(metrics, "overall", "Table I, multi-modal — Argoverse 2 metrics at 3 s, all obstacles"),
         grouped_table(metrics, "by_behaviour", "Table II — per behaviour, 3 s ADE/FDE (m) and N"),
+        grouped_multimodal_table(metrics, "by_behaviour", "Table II, multi-modal — per behaviour, 3 s minFDE6 (m), "
+                                                          "MR6 and N"),
         grouped_table(metrics, "by_type", "Per obstacle type, 3 s ADE/FDE (m) and N"),
         uncertainty_table(metrics), class_table(metrics), cost_table(report), training_table(report),
         zero_shot_table(report)]

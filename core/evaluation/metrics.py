@@ -1,8 +1,14 @@
-"""ADE / FDE at fixed horizons over evaluation windows.
+"""ADE / FDE at fixed horizons over evaluation windows, and the multi-modal metrics of Argoverse 2.
 
 A window is one obstacle at one timestamp. Windows are taken every `stride_steps` along each track so
 that near-identical consecutive windows do not dominate; a horizon counts a window only when the
 ground truth covers that whole horizon (no partial futures), and 8 s is reported where logs reach it.
+
+Multi-modal (Argoverse 2's definitions, at each horizon): of a model's k most probable modes, the one
+with the smallest endpoint error is the best; minADE_k and minFDE_k are its ADE and FDE, the miss rate
+is the share of windows whose minFDE_k exceeds MISS_THRESHOLD_M, and brier-minFDE_k adds (1 - p)² with
+p the best mode's probability among the k (renormalised). A single-trajectory model has one mode of
+probability 1, so its k = 6 figures equal its k = 1 figures. ADE / FDE are the most probable mode's.
 """
 
 from __future__ import annotations
@@ -14,6 +20,8 @@ import numpy as np
 from core.checks import number, numbers
 
 TYPE_NAMES = {0: "vehicle", 1: "pedestrian", 2: "bicycle", 3: "unknown"}
+MODE_COUNTS = (1, 6)  # the k of minADE_k / minFDE_k, as Argoverse 2 reports
+MISS_THRESHOLD_M = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,14 +59,26 @@ class HorizonMetrics:
     count: int
     ade_m: float | None
     fde_m: float | None
+    modes: int = 1  # how many modes the model gave
+    # k → {"min_ade_m", "min_fde_m", "miss_rate", "brier_min_fde_m"}, for k in MODE_COUNTS
+    multimodal: dict[int, dict[str, float]] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"horizon_s": self.horizon_s, "count": self.count, "ade_m": self.ade_m, "fde_m": self.fde_m}
+        out = {"horizon_s": self.horizon_s, "count": self.count, "ade_m": self.ade_m, "fde_m": self.fde_m}
+        if self.count:
+            out["modes"] = self.modes
+            for k, figures in self.multimodal.items():
+                out.update({f"{name[:-2]}{k}_m" if name.endswith("_m") else f"{name}_{k}": v
+                            for name, v in figures.items()})
+        return out
 
 
 def horizon_metrics(
-    pred: np.ndarray, truth: np.ndarray, valid: np.ndarray, horizon_s: float, step_s: float
+    pred: np.ndarray, truth: np.ndarray, valid: np.ndarray, horizon_s: float, step_s: float,
+    modes: np.ndarray | None = None, probabilities: np.ndarray | None = None,
 ) -> HorizonMetrics:
+    """`pred` (N, T, 2) is the most probable trajectory; `modes` (N, K, T, 2) most probable first and
+    `probabilities` (N, K) where the model is multi-modal."""
     steps = int(round(horizon_s / step_s))
     if truth.shape[1] < steps or pred.shape[1] < steps:
         return HorizonMetrics(horizon_s, 0, None, None)
@@ -66,7 +86,25 @@ def horizon_metrics(
     if not full.any():
         return HorizonMetrics(horizon_s, 0, None, None)
     err = np.linalg.norm(pred[full, :steps] - truth[full, :steps], axis=-1)
-    return HorizonMetrics(horizon_s, int(full.sum()), float(err.mean()), float(err[:, -1].mean()))
+    if modes is None:
+        modes, probabilities = pred[:, None], np.ones((len(pred), 1))
+    mode_err = np.linalg.norm(modes[full, :, :steps] - truth[full, None, :steps], axis=-1)  # (n, K, steps)
+    multimodal = {k: _best_of(mode_err[:, :k], probabilities[full, :k]) for k in MODE_COUNTS}
+    return HorizonMetrics(horizon_s, int(full.sum()), float(err.mean()), float(err[:, -1].mean()),
+                          int(modes.shape[1]), multimodal)
+
+
+def _best_of(err: np.ndarray, probabilities: np.ndarray) -> dict[str, float]:
+    """Argoverse 2's figures for (n, k, steps) errors of k modes and their probabilities."""
+    fde = err[:, :, -1]
+    best = fde.argmin(axis=1)
+    rows = np.arange(len(best))
+    min_fde = fde[rows, best]
+    total = probabilities.sum(axis=1)
+    p = np.divide(probabilities[rows, best], total, out=np.ones_like(total), where=total > 0)
+    return {"min_ade_m": float(err[rows, best].mean(axis=-1).mean()), "min_fde_m": float(min_fde.mean()),
+            "miss_rate": float((min_fde > MISS_THRESHOLD_M).mean()),
+            "brier_min_fde_m": float((min_fde + (1.0 - p) ** 2).mean())}
 
 
 @dataclass(slots=True)
@@ -92,12 +130,15 @@ BEHAVIOUR_GROUPS = {"straight": (1,), "turn_left": (2,), "turn_right": (3,), "la
 
 def evaluate_predictions(
     pred: np.ndarray, truth: np.ndarray, valid: np.ndarray, types: np.ndarray, current_xy: np.ndarray,
-    cfg: EvaluationConfig, behaviour: np.ndarray | None = None,
+    cfg: EvaluationConfig, behaviour: np.ndarray | None = None, modes: np.ndarray | None = None,
+    probabilities: np.ndarray | None = None,
 ) -> ModelEvaluation:
     """Metrics overall, on moving obstacles, per type and, where scene labels exist, per behaviour
     (core.labels.classes.Behaviour codes, grouped as BEHAVIOUR_GROUPS)."""
     def at_all(mask: np.ndarray) -> list[HorizonMetrics]:
-        return [horizon_metrics(pred[mask], truth[mask], valid[mask], h, cfg.step_s) for h in cfg.horizons_s]
+        m = None if modes is None else modes[mask]
+        p = None if probabilities is None else probabilities[mask]
+        return [horizon_metrics(pred[mask], truth[mask], valid[mask], h, cfg.step_s, m, p) for h in cfg.horizons_s]
 
     everything = np.ones(len(pred), dtype=bool)
     steps3 = int(round(3.0 / cfg.step_s))

@@ -31,6 +31,10 @@ class TrajectoryPrediction:
     points: np.ndarray  # (N, T, 2) map frame, at step_s intervals after the current time
     step_s: float
     covariances: np.ndarray | None = None  # (N, T, 2, 2)
+    # Multi-modal models: K trajectories (N, K, T, 2), most probable first, and their probabilities
+    # (N, K); `points` is then the first mode. Single-trajectory models leave both None (k = 1).
+    modes: np.ndarray | None = None
+    probabilities: np.ndarray | None = None
 
 
 @dataclass(slots=True)
@@ -49,7 +53,9 @@ class TrainingData:
     `keys` holds the paper's feature key per row (road_test_id, obstacle_id, timestamp_ns) and
     `log_index` the row's log (validation splits hold out whole logs); `rasters` renders the
     `semantic_map` sub-key of a row on demand (core.raster.source.SceneRasterSource) when the area has
-    a map; `labels` carries the scene-label columns where they exist (behaviour, exits, sequences)."""
+    a map; `labels` carries the scene-label columns where they exist (behaviour, exits, sequences).
+    `frames` holds each log's whole `history` table and `frame_rows` each row's index in its log's
+    table, so that a model can read the other agents of a row's frame; `lane_graph` is the area map."""
 
     features: dict[str, dict[str, np.ndarray]]
     future_xy: np.ndarray  # (N, T, 2)
@@ -62,6 +68,9 @@ class TrainingData:
     # Per log, its label side table's lane sequences (lane codes), which `lane_sequence_candidates`
     # ids index: the generator turns a row's candidates back into paths with them.
     sequences: list[list[list[int]]] | None = None
+    frames: list[Any] | None = None  # core.features.table.FeatureTable per log
+    frame_rows: np.ndarray | None = None  # (N,)
+    lane_graph: Any = None  # core.maps.model.LaneGraph
 
     def __len__(self) -> int:
         return len(self.future_xy)
@@ -72,7 +81,8 @@ class TrainingData:
             self.future_xy[rows], self.future_valid[rows], self.step_s,
             None if self.keys is None else {k: v[rows] for k, v in self.keys.items()},
             None if self.log_index is None else self.log_index[rows], self.rasters,
-            None if self.labels is None else {k: v[rows] for k, v in self.labels.items()}, self.sequences)
+            None if self.labels is None else {k: v[rows] for k, v in self.labels.items()}, self.sequences,
+            self.frames, None if self.frame_rows is None else self.frame_rows[rows], self.lane_graph)
 
     def groups(self) -> np.ndarray:
         return self.log_index if self.log_index is not None else np.zeros(len(self), np.int64)

@@ -21,7 +21,8 @@ from core.models.base import PredictionModel, build_config
 ONNX_TRAJECTORY = "onnx_trajectory"  # an exported network: history (and raster / neighbours) → trajectory
 NUMPY_TRAJECTORY = "numpy_trajectory"  # an analytic model, from its JSON document
 ONNX_INTENTION = "onnx_intention"  # probabilities over candidate exits / lane sequences: generation's priors
-ONBOARD_KINDS = (ONNX_TRAJECTORY, NUMPY_TRAJECTORY, ONNX_INTENTION)
+ONNX_SCENE = "onnx_scene"  # an exported network over a frame's agents and the map's polylines → K modes
+ONBOARD_KINDS = (ONNX_TRAJECTORY, NUMPY_TRAJECTORY, ONNX_INTENTION, ONNX_SCENE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +77,7 @@ FAMILIES: tuple[ModelFamily, ...] = (
                 class_baseline=("smallest_offset_sequence", "lane_sequence")),
     ModelFamily("pedestrian", "core.models.pedestrian.model:PedestrianModel", ONNX_TRAJECTORY,
                 "core.models.pedestrian.config:PedestrianConfig"),
+    ModelFamily("scene", "core.models.scene.model:SceneModel", ONNX_SCENE, "core.models.scene.config:SceneConfig"),
 )
 _BY_NAME = {f.name: f for f in FAMILIES}
 assert all(f.onboard in ONBOARD_KINDS for f in FAMILIES)

@@ -5,7 +5,8 @@ Per frame (docs/onboard.md):
    rows are built from them with the training function;
 2. with the bundle's map: each obstacle's scene (lane, candidate lane sequences, exits, scenario) and
    priority against the ego's pose and plan, with the annotation's own functions (core/onboard/scene.py);
-   the `pedestrian` neighbourhood and the frame's agents for the rasterizer, where a model needs them;
+   the `pedestrian` neighbourhood, the frame's agents for the rasterizer and the scene model's
+   neighbours and polylines, where a model needs them;
 3. each obstacle gets the model of its role (core/onboard/dispatch.py: type and priority) from the
    bundle's declarative dispatch; the rows of one model are batched;
 4. direct predictions are extended to 8 s (core.models.extension); generated ones reach 8 s.
@@ -31,7 +32,9 @@ from core.labels.config import LabelConfig
 from core.labels.lane_geometry import LaneGeometry, lane_geometry
 from core.logs.contract import TYPE_CODES, DriveLog, EgoPose, PerceptionFrame, PlannedTrajectory
 from core.logs.tracks import Track
-from core.models.registry import MODEL_NAMES, NUMPY_TRAJECTORY, ONNX_INTENTION, ONNX_TRAJECTORY, family
+from core.models.base import TrajectoryPrediction
+from core.models.registry import MODEL_NAMES, NUMPY_TRAJECTORY, ONNX_INTENTION, ONNX_SCENE, ONNX_TRAJECTORY, family
+from core.models.scene.inputs import MapPolylines, map_polylines, scene_rows
 from core.onboard.dispatch import DispatchConfig, role_of
 from core.onboard.history import BufferConfig, ObstacleBuffers
 from core.onboard.rows import FrameRows
@@ -40,6 +43,7 @@ from core.onboard.runners import (
     Generation,
     NumpyTrajectory,
     OnnxClasses,
+    OnnxScene,
     OnnxTrajectory,
     Rasterizer,
 )
@@ -60,8 +64,10 @@ class ObstaclePrediction:
     model: str
     points: np.ndarray  # (80, 2) map frame, 0.1 s to 8 s
     covariances: np.ndarray | None  # (80, 2, 2)
-    probability: float = 1.0
+    probability: float = 1.0  # of `points`: the most probable mode's, 1 for a single-trajectory model
     role: str = ""  # core.onboard.dispatch.ROLES
+    modes: np.ndarray | None = None  # (K, 80, 2) a multi-modal model's trajectories, most probable first
+    mode_probabilities: np.ndarray | None = None  # (K,)
 
 
 def _last_sample(track: Track) -> Track:
@@ -82,15 +88,17 @@ class _Loaded:
     intentions: dict
     geom: LaneGeometry | None
     rasterizer: Rasterizer | None
+    polylines: MapPolylines | None = None  # the map as the scene model reads it, where it runs
 
 
 def _load_models(manifest: dict, files: dict[str, bytes], threads: int | None) -> _Loaded:
-    geom = rasterizer = None
+    geom = rasterizer = graph = polylines = None
     if manifest.get("map"):
         from core.maps.index import MapIndex
         from core.maps.io import load_map
 
-        geom = lane_geometry(MapIndex(load_map(files[manifest["map"]["path"]])))
+        graph = load_map(files[manifest["map"]["path"]])
+        geom = lane_geometry(MapIndex(graph))
     raster = manifest.get("raster")
     if raster:
         rasterizer = Rasterizer(StaticLayer.from_bytes(files[raster["static_layer"]]),
@@ -112,6 +120,11 @@ def _load_models(manifest: dict, files: dict[str, bytes], threads: int | None) -
                                            own)
         elif kind == NUMPY_TRAJECTORY and entry.get("output") == "trajectory":
             runners[name] = NumpyTrajectory(json.loads(files[entry["path"]]))
+        elif kind == ONNX_SCENE and entry.get("output") == "trajectory" and onnx:
+            doc = json.loads(files[entry["path"]])
+            runners[name] = OnnxScene(name, files[entry["artifacts"]["model.onnx"]], signature, doc, threads)
+            if graph is not None and doc.get("params", {}).get("map", True):
+                polylines = map_polylines(graph, doc["config"]["lane_piece_m"], doc["config"]["lane_points"])
         elif kind == ONNX_INTENTION and geom is not None and onnx:
             intentions[name] = OnnxClasses(name, files[entry["artifacts"]["model.onnx"]], signature,
                                            json.loads(files[entry["path"]]), threads)
@@ -120,14 +133,14 @@ def _load_models(manifest: dict, files: dict[str, bytes], threads: int | None) -
         runners["generation"] = Generation(cost, geom)
     if not runners:
         raise BundleError("the bundle has no model this runtime can run", models=",".join(manifest["models"]))
-    return _Loaded(runners, intentions, geom, rasterizer)
+    return _Loaded(runners, intentions, geom, rasterizer, polylines)
 
 
 class Predictor:
     def __init__(self, manifest: dict, loaded: _Loaded, buffers: ObstacleBuffers) -> None:
         self.manifest, self.buffers = manifest, buffers
         self.runners, self.intentions = loaded.runners, loaded.intentions
-        self.geom, self.rasterizer = loaded.geom, loaded.rasterizer
+        self.geom, self.rasterizer, self.polylines = loaded.geom, loaded.rasterizer, loaded.polylines
         onboard = manifest.get("onboard") or {}
         self.dispatch_config = DispatchConfig.from_dict(onboard["dispatch"]) if "dispatch" in onboard \
             else DispatchConfig()
@@ -139,6 +152,7 @@ class Predictor:
         self.pedestrian_config = _section(manifest, "pedestrian", PedestrianNeighbourhoodConfig) if any(
             "neighbours" in getattr(r, "inputs", ()) for r in runners) else None
         self.needs_agents = any(getattr(r, "raster_px", None) for r in runners)
+        self.scene_config = next((r.config for r in runners if isinstance(r, OnnxScene)), None)
         self._pool: ThreadPoolExecutor | None = None
 
     def _background(self) -> ThreadPoolExecutor:
@@ -178,6 +192,12 @@ class Predictor:
                                    self.label_config.plan_max_age_s)
             if ahead is not None:
                 rows.ego_plan = np.repeat(ahead, len(table), axis=0)
+        if self.scene_config is not None:
+            c = self.scene_config
+            n = len(table)
+            rows.scene_rows = scene_rows(table.columns, np.arange(n), np.zeros(n, np.int64), self.polylines,
+                                         c["agents"], c["agent_radius_m"], c["lanes"], c["lane_radius_m"],
+                                         c["lane_points"])
         if self.needs_agents:
             c = self.rasterizer.config
             agents = agents_from_tracks(tracks, int(frame.timestamp_ns), c.history_s, c.step_s, c.max_gap_s)
@@ -186,8 +206,8 @@ class Predictor:
                 rows.agents[i] = (agents, agents.index(str(track_id)))
         return rows
 
-    def run(self, name: str, rows: FrameRows) -> tuple[np.ndarray, np.ndarray | None]:
-        """One model on a batch of rows: points (n, 80, 2) and covariances or None."""
+    def run(self, name: str, rows: FrameRows) -> TrajectoryPrediction:
+        """One model on a batch of rows: points (n, 80, 2), and covariances or modes where it gives them."""
         priors = {n: m.probabilities(rows) for n, m in self.intentions.items()} if name == "generation" else {}
         return self.runners[name].predict(rows, priors)
 
@@ -219,8 +239,12 @@ class Predictor:
         out: list[ObstaclePrediction] = []
         for name in names:
             idx = batches[name]
-            points, covs = results[name]
+            pred = results[name]
             for k, r in enumerate(idx.tolist()):
-                out.append(ObstaclePrediction(str(table.obstacle_ids[r]), name, points[k],
-                                              None if covs is None else covs[k], role=str(roles[r])))
+                probs = None if pred.probabilities is None else pred.probabilities[k]
+                out.append(ObstaclePrediction(
+                    str(table.obstacle_ids[r]), name, pred.points[k],
+                    None if pred.covariances is None else pred.covariances[k],
+                    1.0 if probs is None else float(probs[0]), str(roles[r]),
+                    None if pred.modes is None else pred.modes[k], probs))
         return out

@@ -51,10 +51,12 @@ def replay(predictor: Predictor, log: DriveLog, evaluation: EvaluationConfig | N
         at = labels.align_to(sub.history)
         future, valid = labels.columns["future_xy"][at], labels.columns["future_valid"][at]
         steps = min(int(round(max(evaluation.horizons_s) / annotate.step_s)), future.shape[1])
-        points, _ = predictor.run(name, sub)
+        pred = predictor.run(name, sub)
         hist = sub.history.columns
-        metrics[name] = evaluate_predictions(points[:, :steps], future[:, :steps], valid[:, :steps], hist["type"],
-                                             hist["history_xy"][:, -1], evaluation).as_dict()
+        modes = None if pred.modes is None else pred.modes[:, :, :steps]
+        metrics[name] = evaluate_predictions(pred.points[:, :steps], future[:, :steps], valid[:, :steps],
+                                             hist["type"], hist["history_xy"][:, -1], evaluation,
+                                             modes=modes, probabilities=pred.probabilities).as_dict()
     return Replay(frames, metrics, int(len(windows)))
 
 

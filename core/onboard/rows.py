@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.features.table import FeatureTable
+from core.models.scene.inputs import SceneRows, concat_scene_rows
 from core.onboard.scene import FrameScene
 
 
@@ -23,6 +24,7 @@ class FrameRows:
     pedestrian: dict[str, np.ndarray] | None = None  # the `pedestrian` sub-key's columns
     agents: np.ndarray | None = None  # (n,) objects: (core.raster.AgentsAtTime, index of the row's agent)
     ego_plan: np.ndarray | None = None  # (n, T + 1, 2) the ego's planned positions at the generator's times
+    scene_rows: SceneRows | None = None  # the scene model's selection for each row, among the whole frame
 
     def __len__(self) -> int:
         return len(self.history)
@@ -35,7 +37,8 @@ class FrameRows:
                                {k: v[rows] for k, v in s.labels.items()}, s.sequences)
         pedestrian = None if self.pedestrian is None else {k: v[rows] for k, v in self.pedestrian.items()}
         return FrameRows(self.history.take(rows), scene, pedestrian, None if self.agents is None else self.agents[rows],
-                         None if self.ego_plan is None else self.ego_plan[rows])
+                         None if self.ego_plan is None else self.ego_plan[rows],
+                         None if self.scene_rows is None else self.scene_rows.take(rows))
 
 
 def stack_rows(frames: list[FrameRows]) -> FrameRows:
@@ -57,10 +60,13 @@ def stack_rows(frames: list[FrameRows]) -> FrameRows:
         shape = next(f.ego_plan.shape[1:] for f in frames if f.ego_plan is not None)
         ego_plan = np.concatenate([f.ego_plan if f.ego_plan is not None else np.full((len(f), *shape), np.nan)
                                    for f in frames])
+    scene_rows = None
+    if all(f.scene_rows is not None for f in frames):
+        scene_rows = concat_scene_rows([f.scene_rows for f in frames])
     # A frame without obstacles has no scene (and no rows to align with one).
     scenes = [f.scene for f in frames if f.scene is not None]
     if not scenes:
-        return FrameRows(history, None, pedestrian, agents, ego_plan)
+        return FrameRows(history, None, pedestrian, agents, ego_plan, scene_rows)
     # Candidate ids index each frame's own sequence list: shift them onto the concatenated one.
     sequences, shifted = [], []
     for sc in scenes:
@@ -71,4 +77,4 @@ def stack_rows(frames: list[FrameRows]) -> FrameRows:
     labels["lane_sequence_candidates"] = np.concatenate(shifted)
     features = {sub: {k: np.concatenate([sc.features[sub][k] for sc in scenes]) for k in cols}
                 for sub, cols in scenes[0].features.items()}
-    return FrameRows(history, FrameScene(features, labels, sequences), pedestrian, agents, ego_plan)
+    return FrameRows(history, FrameScene(features, labels, sequences), pedestrian, agents, ego_plan, scene_rows)

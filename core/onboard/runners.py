@@ -5,8 +5,11 @@
   (core.models.inputs, core.models.pedestrian.inputs, and core.raster.render_raster for the map);
 - the analytic baselines (Kalman filter, constant velocity) in numpy;
 - the intention models (exit, lane sequence) through ONNX, as priors for
-- trajectory generation along the intentions, ranked with the area's tuned θ (core.trajectory).
+- trajectory generation along the intentions, ranked with the area's tuned θ (core.trajectory);
+- the scene model through ONNX, one batch of the frame's rows, each with its neighbours and the map's
+  polylines (core.models.scene.inputs), K modes with probabilities.
 Direct predictions are extended to 8 s with core.models.extension, the evaluation stage's function.
+Every runner returns a core.models.base.TrajectoryPrediction of 80 points per row.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from core.errors import BundleError
 from core.labels.lane_geometry import LaneGeometry
 from core.logs.contract import TYPE_CODES
+from core.models.base import TrajectoryPrediction
 from core.models.extension import extend
 from core.models.inputs import (
     current_pose,
@@ -31,6 +35,7 @@ from core.models.intentions.inputs import history_window
 from core.models.onnx_session import ort_session
 from core.models.pedestrian.inputs import neighbour_inputs
 from core.models.registry import family, model_class
+from core.models.scene.outputs import to_prediction
 from core.onboard.rows import FrameRows
 from core.raster.config import RasterConfig
 from core.raster.render import render_raster
@@ -89,14 +94,33 @@ class OnnxTrajectory:
             feeds["neighbours"], feeds["neighbour_mask"] = neighbour_inputs(rows.pedestrian)
         return feeds
 
-    def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
+    def predict(self, rows: FrameRows, priors: dict) -> TrajectoryPrediction:
         hist = rows.history.columns
         (out,) = self.session.run(None, self.feeds(rows))
         out = out.astype(np.float64)
         cov = gaussian_covariances(out[..., 2:4], out[..., 4]) if self.uncertainty else None
         pts, cov = extend(out[..., :2], cov, self.step_s, HORIZON_STEPS, hist["type"] != TYPE_CODES["pedestrian"])
         origin, heading = current_pose(hist)
-        return to_map_points(pts, origin, heading), (to_map_covariances(cov, heading) if self.uncertainty else None)
+        return TrajectoryPrediction(to_map_points(pts, origin, heading), self.step_s,
+                                    to_map_covariances(cov, heading) if self.uncertainty else None)
+
+
+class OnnxScene:
+    """The scene model: each row's scene (FrameRows.scene_rows, selected among all of the frame's
+    obstacles) into the ONNX inputs, K modes out, most probable first, extended to 8 s."""
+
+    def __init__(self, name: str, graph: bytes, signature: dict, doc: dict, threads: int | None = None) -> None:
+        self.name, self.session = name, ort_session(graph, threads)
+        self.config = doc["config"]
+        self.step_s = float(signature["outputs"][0]["step_s"])
+
+    def predict(self, rows: FrameRows, priors: dict) -> TrajectoryPrediction:
+        if rows.scene_rows is None:
+            raise BundleError("the scene model ran on rows without their scene inputs", model=self.name)
+        sr = rows.scene_rows
+        modes, probs = self.session.run(None, sr.feeds())
+        return to_prediction(modes.astype(np.float64), probs.astype(np.float64), sr.origin, sr.heading,
+                             rows.history.columns["type"] != TYPE_CODES["pedestrian"], self.step_s, HORIZON_STEPS)
 
 
 class NumpyTrajectory:
@@ -104,9 +128,8 @@ class NumpyTrajectory:
         # The analytic families' modules import no torch.
         self.model = model_class(doc["model"]).load_document(doc)
 
-    def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
-        pred = self.model.predict({"history": rows.history.columns}, HORIZON_STEPS)
-        return pred.points, pred.covariances
+    def predict(self, rows: FrameRows, priors: dict) -> TrajectoryPrediction:
+        return self.model.predict({"history": rows.history.columns}, HORIZON_STEPS)
 
 
 class OnnxClasses:
@@ -135,7 +158,7 @@ class Generation:
         self.cfg = GenerationConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in generation.items()})
         self.geom, self.step_s = geom, float(generation["step_s"])
 
-    def predict(self, rows: FrameRows, priors: dict) -> tuple[np.ndarray, np.ndarray | None]:
+    def predict(self, rows: FrameRows, priors: dict) -> TrajectoryPrediction:
         hist, scene = rows.history.columns, rows.scene
         states = states_from_history(hist, self.step_s, self.cfg)
         exit_p, seq_p = priors.get("junction_exit"), priors.get("lane_sequence")
@@ -148,4 +171,4 @@ class Generation:
         out = np.zeros((len(states), HORIZON_STEPS, 2))
         for i, cands in enumerate(candidates_batch(states, intents, self.cfg, plans, full=False)):
             out[i] = posterior(cands, self.weights, self.cfg.top_k).best[:HORIZON_STEPS]
-        return out, None
+        return TrajectoryPrediction(out, self.step_s)

@@ -42,7 +42,7 @@ def windows_for(
                                      min_history_points=sel.min_history_points)
     feats: dict[str, dict[str, list[np.ndarray]]] = {}
     scene_cols: dict[str, list[np.ndarray]] = {}
-    fut, val, keys_log, keys_obs, keys_ts, log_index = [], [], [], [], [], []
+    fut, val, keys_log, keys_obs, keys_ts, log_index, frame_rows = [], [], [], [], [], [], []
     for i, (hist, lab) in enumerate(zip(histories, labels, strict=True)):
         rows = select_windows(hist.timestamps_ns, hist.obstacle_ids, hist.columns["history_valid"], select_cfg)
         h = hist.take(rows)
@@ -61,6 +61,7 @@ def windows_for(
         keys_obs.append(h.obstacle_ids)
         keys_ts.append(h.timestamps_ns)
         log_index.append(np.full(len(h), i, dtype=np.int64))
+        frame_rows.append(rows)
     if not fut:
         raise ConfigError("no logs to build windows from")
     features = {sub: {k: np.concatenate(v) for k, v in cols.items()} for sub, cols in feats.items()}
@@ -69,7 +70,8 @@ def windows_for(
     data = TrainingData(features, np.concatenate(fut).astype(np.float64), np.concatenate(val), cfg.annotate.step_s,
                         keys=keys, log_index=np.concatenate(log_index),
                         labels={k: np.concatenate(v) for k, v in scene_cols.items()} if scenes is not None else None,
-                        sequences=_side_sequences(scenes))
+                        sequences=_side_sequences(scenes), frames=list(histories),
+                        frame_rows=np.concatenate(frame_rows).astype(np.int64))
     if training and len(data) > cfg.training.max_samples:
         rng = np.random.default_rng(cfg.training.seed)
         data = data.take(np.sort(rng.choice(len(data), cfg.training.max_samples, replace=False)))
@@ -180,7 +182,7 @@ def _evaluate_trajectories(cfg: JobConfig, model: PredictionModel, data: Trainin
     seconds = time.perf_counter() - t0
     behaviour = None if sub.labels is None else sub.labels.get("behaviour")
     out = evaluate_predictions(pred.points, sub.future_xy, sub.future_valid, hist["type"], hist["history_xy"][:, -1],
-                               cfg.evaluation, behaviour).as_dict()
+                               cfg.evaluation, behaviour, pred.modes, pred.probabilities).as_dict()
     out["windows"] = int(len(rows))
     out["predict_seconds"] = round(seconds, 3)
     if pred.covariances is not None:

@@ -30,7 +30,7 @@ _TINY_NET = {"epochs": 1, "max_train_samples": 64, "max_validation_samples": 64,
 _TINY_MAP = {**_TINY_NET, "raster_px": 64, "width_mult": 0.25, "map_dim": 8, "hidden": 16, "embed": 8}
 TINY_MODELS = {"lstm": {**_TINY_NET, "hidden": 16, "embed": 8}, "semantic_lstm": _TINY_MAP,
                "semantic_lstm_uncertainty": _TINY_MAP, "junction_exit": _TINY_NET, "lane_sequence": _TINY_NET,
-               "pedestrian": _TINY_NET}
+               "pedestrian": _TINY_NET, "scene": {**_TINY_NET, "hidden": 16, "heads": 2, "layers": 1}}
 GEOFENCE = [[-118.365, 34.135], [-118.355, 34.135], [-118.355, 34.145], [-118.365, 34.145]]
 
 
@@ -195,7 +195,7 @@ def _check_replay_equals_report(archive: Path, log_path: Path, report: dict, tmp
     # History-only models, the semantic-map models on rasters drawn onboard from the bundle's static
     # layer, and generation with the bundle's map, θ and intention models (ONNX priors).
     assert set(replayed["metrics"]) == {"constant_velocity", "kalman", "lstm", "semantic_lstm",
-                                        "semantic_lstm_uncertainty", "generation"}
+                                        "semantic_lstm_uncertainty", "generation", "scene"}
     for name, got in replayed["metrics"].items():
         want = {m["horizon_s"]: m for m in report["metrics"][name]["overall"]}
         for row in got["overall"]:
@@ -205,9 +205,13 @@ def _check_replay_equals_report(archive: Path, log_path: Path, report: dict, tmp
                 continue
             # The LSTM: ONNX against torch; generation: an ONNX prior can flip a near-tie between two
             # candidates where torch's did not, which moves a mean by a few millimetres.
-            tol = {"lstm": 1e-3, "semantic_lstm": 1e-3, "semantic_lstm_uncertainty": 1e-3,
+            tol = {"lstm": 1e-3, "semantic_lstm": 1e-3, "semantic_lstm_uncertainty": 1e-3, "scene": 1e-3,
                    "generation": 1e-2}.get(name, 1e-9)
             assert abs(row["ade_m"] - ref["ade_m"]) <= tol and abs(row["fde_m"] - ref["fde_m"]) <= tol, (name, row, ref)
+            # The multi-modal figures too: the scene model's six modes, k = 1 for the others.
+            assert row["modes"] == ref["modes"] == (6 if name == "scene" else 1), (name, row)
+            for key in ("min_ade6_m", "min_fde6_m", "brier_min_fde6_m", "miss_rate_6", "miss_rate_1"):
+                assert abs(row[key] - ref[key]) <= max(tol, 1e-9) * (1 if key.endswith("_m") else 10), (name, key)
     with open(out, "rb") as fh:
         topics = [channel.topic for _, channel, _ in make_reader(fh).iter_messages()]
     assert topics and set(topics) == {"/prediction/obstacles"}

@@ -22,6 +22,7 @@ from core.models.kalman import KalmanModel
 from core.models.lstm.model import LSTMModel, SemanticLSTMUncertaintyModel
 from core.models.neural import onnx_export
 from core.models.pedestrian.model import PedestrianModel
+from core.models.scene.model import SceneModel
 from core.raster import RasterConfig, render_static_layer
 from core.sim import demo_map
 from core.trajectory.config import GenerationConfig
@@ -29,10 +30,11 @@ from core.trajectory.cost import APOLLO_DEFAULT
 
 TINY = {"semantic_lstm_uncertainty": {"hidden": 16, "embed": 8, "raster_px": 64, "width_mult": 0.25, "map_dim": 8},
         "lstm": {"hidden": 16, "embed": 8},
-        "pedestrian": {"hidden": 16, "embed": 8, "neighbour_hidden": 8, "heads": 2}}
+        "pedestrian": {"hidden": 16, "embed": 8, "neighbour_hidden": 8, "heads": 2},
+        "scene": {"hidden": 16, "heads": 2, "layers": 1}}
 # Every model a default job trains, at its default size (the latency benchmark's bundle).
 DEFAULT: dict[str, dict[str, Any]] = {"semantic_lstm_uncertainty": {}, "lstm": {}, "pedestrian": {},
-                                      "junction_exit": {}, "lane_sequence": {}}
+                                      "junction_exit": {}, "lane_sequence": {}, "scene": {}}
 
 
 def _nudge(net: torch.nn.Module, seed: int) -> None:
@@ -43,16 +45,24 @@ def _nudge(net: torch.nn.Module, seed: int) -> None:
 
 
 def untrained_models(sizes: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    # Seeded: an unseeded draw made the parity tests' margins differ from run to run.
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        return _untrained_models(sizes)
+
+
+def _untrained_models(sizes: dict[str, dict[str, Any]]) -> dict[str, Any]:
     models: dict[str, Any] = {"kalman": KalmanModel(), "constant_velocity": ConstantVelocityModel()}
     for i, (name, cls) in enumerate((("semantic_lstm_uncertainty", SemanticLSTMUncertaintyModel),
                                      ("lstm", LSTMModel), ("pedestrian", PedestrianModel),
-                                     ("junction_exit", JunctionExitModel), ("lane_sequence", LaneSequenceModel))):
+                                     ("junction_exit", JunctionExitModel), ("lane_sequence", LaneSequenceModel),
+                                     ("scene", SceneModel))):
         if name not in sizes:
             continue
         model = cls.from_overrides({**sizes[name], "device": "cpu"})
         _nudge(model.net, i)
         model.params["history_steps"] = 20
-        if name in ("junction_exit", "lane_sequence"):
+        if name in ("junction_exit", "lane_sequence", "scene"):
             model.params["signature"] = model.signature()
         elif name == "pedestrian":
             model.params.update(neighbours=8, neighbour_history_steps=20)

@@ -84,7 +84,8 @@ def test_each_obstacle_gets_its_roles_model_and_the_offline_models_output(setup)
                             log_index=np.zeros(len(at), np.int64), rasters=rasters)
         # The semantic-map model on every row: rasters drawn onboard from the buffers, offline from the log.
         ref = models["semantic_lstm_uncertainty"].predict_data(data, HORIZON_STEPS)
-        got, cov = predictor.run("semantic_lstm_uncertainty", rows)
+        run = predictor.run("semantic_lstm_uncertainty", rows)
+        got, cov = run.points, run.covariances
         assert np.abs(got - ref.points).max() < 1e-3
         # float32 inference: covariances agree to 1e-4 of their scale (the variances reach 10² m² here).
         scale = np.abs(ref.covariances).max(axis=(-2, -1), keepdims=True)
@@ -94,11 +95,22 @@ def test_each_obstacle_gets_its_roles_model_and_the_offline_models_output(setup)
         assert np.array_equal(rows.pedestrian["neighbour_type"], ped.columns["neighbour_type"][at])
         assert np.abs(rows.pedestrian["neighbour_xy"] - ped.columns["neighbour_xy"][at]).max() < 1e-4
         ref = models["pedestrian"].predict(feats, HORIZON_STEPS).points[peds]
-        got, _ = predictor.run("pedestrian", rows.take(peds))
+        got = predictor.run("pedestrian", rows.take(peds)).points
         assert np.abs(got - ref).max() < 1e-3
+        # The scene model on every row: neighbours and polylines selected onboard among the frame's
+        # obstacles and the bundle's map, offline among the log's rows of that timestamp.
+        framed = TrainingData(feats, np.zeros((len(at), 0, 2)), np.zeros((len(at), 0), bool), 0.1,
+                              log_index=np.zeros(len(at), np.int64), frames=[hist], frame_rows=at,
+                              lane_graph=demo_map())
+        ref = models["scene"].predict_data(framed, HORIZON_STEPS)
+        got = predictor.run("scene", rows)
+        assert np.abs(got.modes - ref.modes).max() < 1e-3 and np.abs(got.points - ref.points).max() < 1e-3
+        assert np.abs(got.probabilities - ref.probabilities).max() < 1e-5
+        assert rows.scene_rows.feeds()["lane_mask"].sum() > 0
         checked += 1
     assert checked >= 5
-    assert roles_seen == {"vehicle_caution": {"semantic_lstm_uncertainty"}, "vehicle_normal": {"generation"},
+    # A bundle without a dispatch runs the default lists as they stand: the scene model first for vehicles.
+    assert roles_seen == {"vehicle_caution": {"scene"}, "vehicle_normal": {"scene"},
                           "vehicle_ignore": {"constant_velocity"}, "pedestrian": {"pedestrian"}}
 
 
@@ -144,12 +156,47 @@ def test_dispatch_config_is_checked_where_it_is_set():
 
 def test_the_full_runtime_imports_no_torch(setup):
     path, _, _ = setup
-    code = ("import sys; from core.onboard.predictor import Predictor; from core.onboard.replay import Localization; "
-            "from core.sim import simulate; "
-            f"p = Predictor.from_bundle({json.dumps(str(path))}); "
-            "log = simulate(9, duration_s=10.0, n_vehicles=14, n_pedestrians=4); loc = Localization(log); "
-            "models = {q.model for f in log.frames for q in p.predict(f, *loc.at(f.timestamp_ns))}; "
-            "assert {'semantic_lstm_uncertainty', 'pedestrian', 'generation'} <= models, models; "
-            "bad = [m for m in ('torch', 'fastapi', 'celery', 'sqlalchemy') if m in sys.modules]; "
-            "assert not bad, bad")
+    code = "\n".join([
+        "import sys", "from core.onboard.predictor import Predictor", "from core.onboard.replay import Localization",
+        "from core.sim import simulate",
+        f"p = Predictor.from_bundle({json.dumps(str(path))})",
+        "log = simulate(9, duration_s=10.0, n_vehicles=14, n_pedestrians=4)", "loc = Localization(log)",
+        "models = set()",
+        "for f in log.frames:",
+        "    rows = p.observe(f, *loc.at(f.timestamp_ns))",
+        "    models |= {q.model for q in p.predict_rows(rows)}",
+        "assert {'scene', 'pedestrian'} <= models, models",
+        # Every other runner of the bundle too (the raster model, generation), on the last frame.
+        "ran = {n for n in p.runners if len(p.run(n, rows).points) == len(rows)}",
+        "assert {'semantic_lstm_uncertainty', 'generation', 'lstm'} <= ran, ran",
+        "bad = [m for m in ('torch', 'fastapi', 'celery', 'sqlalchemy') if m in sys.modules]",
+        "assert not bad, bad"])
     subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+
+
+def _by_type(**ade_and_count):
+    return {"by_type": {t: [{"horizon_s": 3.0, "count": n, "ade_m": a}] for t, (a, n) in ade_and_count.items()}}
+
+
+def test_packaging_orders_each_roles_models_by_the_jobs_own_report():
+    metrics = {"scene": _by_type(vehicle=(1.2, 500), pedestrian=(0.5, 40)),
+               "generation": _by_type(vehicle=(0.9, 500)),
+               "lstm": _by_type(vehicle=(1.5, 500)),
+               "semantic_lstm_uncertainty": {"skipped": "no map"},
+               "pedestrian": _by_type(pedestrian=(0.4, 20)),  # too few windows to count
+               "kalman": _by_type(vehicle=(2.0, 500), pedestrian=(0.6, 40), bicycle=(0.2, 10), unknown=(0.3, 10))}
+    ranked, rule = DispatchConfig().ranked(metrics)
+    assert ranked.vehicle_normal == ("generation", "scene", "lstm", "kalman", "constant_velocity")
+    assert ranked.vehicle_caution[:4] == ("generation", "scene", "lstm", "kalman")
+    assert ranked.vehicle_caution[4:] == ("semantic_lstm_uncertainty", "semantic_lstm", "constant_velocity")
+    # The pedestrian model measured on 20 windows only: the two measured ones go first.
+    assert ranked.pedestrian == ("scene", "kalman", "pedestrian", "constant_velocity")
+    # Bicycles and unknown obstacles together reach 20 windows: not enough, the listed order stands.
+    assert ranked.other == DispatchConfig().other
+    assert ranked.vehicle_ignore == DispatchConfig().vehicle_ignore
+    assert rule["roles"]["vehicle_normal"]["measured"]["generation"] == {"ade_m": 0.9, "windows": 500}
+    # What the manifest carries loads back as the same lists, never re-ranked on the vehicle.
+    assert DispatchConfig.from_dict(ranked.as_dict()).as_dict() == ranked.as_dict()
+    # A job that fixes its own order keeps it.
+    fixed = DispatchConfig(vehicle_normal=("lstm", "generation"), rank_by_report=False)
+    assert fixed.ranked(metrics)[0].vehicle_normal == ("lstm", "generation")

@@ -1,0 +1,50 @@
+"""The scene family's config: torch-free, so validating a job never imports the network."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from core.checks import number
+from core.errors import ConfigError
+from core.models.neural.training_config import TrainingConfig
+
+
+@dataclass(frozen=True)
+class SceneConfig(TrainingConfig):
+    steps: int = 30  # 3 s at step_s; the onboard extension carries every mode on to 8 s
+    step_s: float = 0.1
+    modes: int = 6  # K, as Argoverse scores (minADE6 / minFDE6)
+    hidden: int = 64  # width of every token and of the attention
+    heads: int = 4
+    layers: int = 2  # attention layers from the target to its context (lanes and agents)
+    agents: int = 8  # N nearest neighbours within agent_radius_m
+    agent_radius_m: float = 40.0
+    lanes: int = 24  # M nearest polylines (lane pieces and crosswalks) within lane_radius_m
+    lane_radius_m: float = 50.0
+    lane_points: int = 8  # P points per polyline
+    lane_piece_m: float = 14.0  # lanes are cut into pieces of this length
+    mode_loss_weight: float = 0.5  # cross-entropy on the winning mode, beside its regression
+    top_loss_weight: float = 0.3  # regression of the most probable mode as well (net.multimodal_loss)
+    batch_size: int = 256  # the 2-core CPU's best throughput (docs/models.md)
+    epochs: int = 30
+    patience: int = 8  # the winner-takes-all validation loss is noisy from epoch to epoch
+
+    def __post_init__(self) -> None:
+        TrainingConfig.__post_init__(self)
+        s = "models.scene"
+        number(s, "steps", self.steps, 2, 200, integer=True)
+        number(s, "step_s", self.step_s, 0.0, 1.0, open_lo=True)
+        number(s, "modes", self.modes, 1, 64, integer=True)
+        number(s, "hidden", self.hidden, 8, 1024, integer=True)
+        number(s, "heads", self.heads, 1, 32, integer=True)
+        number(s, "layers", self.layers, 1, 8, integer=True)
+        number(s, "agents", self.agents, 1, 64, integer=True)
+        number(s, "agent_radius_m", self.agent_radius_m, 1.0, 500.0)
+        number(s, "lanes", self.lanes, 1, 256, integer=True)
+        number(s, "lane_radius_m", self.lane_radius_m, 1.0, 500.0)
+        number(s, "lane_points", self.lane_points, 2, 64, integer=True)
+        number(s, "lane_piece_m", self.lane_piece_m, 1.0, 200.0)
+        number(s, "mode_loss_weight", self.mode_loss_weight, 0.0, 100.0)
+        number(s, "top_loss_weight", self.top_loss_weight, 0.0, 100.0)
+        if self.hidden % self.heads:
+            raise ConfigError("models.scene.hidden must be a multiple of heads", section=s, key="heads")

@@ -1,0 +1,287 @@
+"""Inputs of the scene model, numpy only: training builds its tensors with these functions and the
+onboard runtime builds the ONNX inputs with the same ones (no torch on the vehicle).
+
+Everything is in the target's frame at the current time (core.models.inputs: origin at its position,
+x along its heading, y to its left), positions in metres / POSITION_SCALE_M:
+- the target's history: core.models.inputs.history_inputs;
+- its N nearest neighbours of the same frame within a radius, each with its own history
+  (AGENT_CHANNELS); the rows are the `history` sub-key's, so no extra feature is stored;
+- the M polylines of the area map nearest to it within a radius (LANE_CHANNELS): lane centrelines cut
+  into pieces of equal length, and crosswalk outlines, with flags for junction and crosswalk and for how
+  each lane relates to the lane the target is on (the same, a successor, a predecessor, a neighbour);
+- masks, 1 where a slot holds something.
+Selecting (which rows, which polylines) is split from building the channels, so that training can keep
+the small index arrays of every sample and build the large channel arrays per batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.logs.contract import TYPE_CODES
+from core.maps.geometry import cumulative_arclength, drop_repeated_points
+from core.maps.model import LaneGraph
+from core.models.inputs import POSITION_SCALE_M, SPEED_SCALE_MPS
+
+_TYPE_NAMES = [name for name, _ in sorted(TYPE_CODES.items(), key=lambda kv: kv[1])]
+AGENT_CHANNELS = ("rel_x", "rel_y", "cos_rel_heading", "sin_rel_heading", "speed", "valid",
+                  *(f"is_{name}" for name in _TYPE_NAMES))
+RELATIONS = ("same", "successor", "predecessor", "left", "right")  # of a lane to the target's lane
+LANE_CHANNELS = ("rel_x", "rel_y", "dir_x", "dir_y", "valid", "junction", "crosswalk", *RELATIONS)
+NONE = -1  # an empty slot in an index array
+OWN_LANE_MAX_M = 2.5  # the target is on a lane whose centreline is this close
+OWN_LANE_MAX_HEADING = np.pi / 4  # and that points its way
+_CHUNK = 256  # rows per distance computation: bounds memory at (256, pieces, points)
+
+
+@dataclass(frozen=True, slots=True)
+class MapPolylines:
+    """An area map as polylines of `points` points each, built once per map (training and onboard)."""
+
+    points: np.ndarray  # (S, P, 2) map frame
+    directions: np.ndarray  # (S, P, 2) unit tangents, zero where a piece has no length
+    lane: np.ndarray  # (S,) int64 index into lane_ids, NONE for a crosswalk
+    junction: np.ndarray  # (S,) bool: the lane is part of a junction
+    crosswalk: np.ndarray  # (S,) bool
+    relation: np.ndarray  # (L, L) int8: 1 + RELATIONS index of lane b seen from lane a, 0 for none
+    lane_ids: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def map_polylines(graph: LaneGraph, piece_m: float, points: int) -> MapPolylines:
+    lane_ids = tuple(sorted(graph.lanes))
+    index = {lane_id: i for i, lane_id in enumerate(lane_ids)}
+    pts, lane, junction, crosswalk = [], [], [], []
+    for lane_id in lane_ids:
+        line = drop_repeated_points(np.asarray(graph.lanes[lane_id].centerline, np.float64))
+        length = float(cumulative_arclength(line)[-1]) if len(line) > 1 else 0.0
+        pieces = max(1, int(np.ceil(length / piece_m - 1e-9)))
+        for k in range(pieces):
+            s = np.linspace(k * length / pieces, (k + 1) * length / pieces, points)
+            pts.append(_at_arclength(line, s))
+            lane.append(index[lane_id])
+            junction.append(graph.lanes[lane_id].junction_id is not None)
+            crosswalk.append(False)
+    for cw_id in sorted(graph.crosswalks):
+        ring = np.asarray(graph.crosswalks[cw_id].polygon, np.float64)
+        ring = drop_repeated_points(np.vstack([ring, ring[:1]]))
+        total = float(cumulative_arclength(ring)[-1]) if len(ring) > 1 else 0.0
+        pts.append(_at_arclength(ring, np.linspace(0.0, total, points)))
+        lane.append(NONE)
+        junction.append(False)
+        crosswalk.append(True)
+    arr = np.zeros((0, points, 2)) if not pts else np.stack(pts)
+    return MapPolylines(arr, _tangents(arr), np.array(lane, np.int64), np.array(junction, bool),
+                        np.array(crosswalk, bool), _relations(graph, lane_ids, index), lane_ids)
+
+
+def _at_arclength(line: np.ndarray, s: np.ndarray) -> np.ndarray:
+    if len(line) < 2:
+        return np.repeat(line[:1], len(s), axis=0)
+    own = cumulative_arclength(line)
+    return np.column_stack([np.interp(s, own, line[:, 0]), np.interp(s, own, line[:, 1])])
+
+
+def _tangents(points: np.ndarray) -> np.ndarray:
+    if points.shape[1] < 2:
+        return np.zeros_like(points)
+    d = np.diff(points, axis=1)
+    d = np.concatenate([d, d[:, -1:]], axis=1)
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    return np.divide(d, norm, out=np.zeros_like(d), where=norm > 1e-9)
+
+
+def _relations(graph: LaneGraph, lane_ids: tuple[str, ...], index: dict[str, int]) -> np.ndarray:
+    rel = np.zeros((len(lane_ids), len(lane_ids)), np.int8)
+    code = {name: i + 1 for i, name in enumerate(RELATIONS)}
+    for a, lane_id in enumerate(lane_ids):
+        lane = graph.lanes[lane_id]
+        related = ([(s, "successor") for s in lane.successors] + [(p, "predecessor") for p in lane.predecessors]
+                   + [(lane.left_neighbor, "left"), (lane.right_neighbor, "right")])
+        for other, name in related:
+            if other in index:
+                rel[a, index[other]] = code[name]
+        rel[a, a] = code["same"]
+    return rel
+
+
+def select_lanes(poly: MapPolylines | None, origin: np.ndarray, heading: np.ndarray, m: int, radius_m: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(n, m) polyline indices nearest first (NONE beyond the radius or the map), and (n,) the lane the
+    target is on (NONE where it is on none), from targets' map-frame positions (n, 2) and headings (n,)."""
+    n = len(origin)
+    picked = np.full((n, m), NONE, np.int64)
+    own = np.full(n, NONE, np.int64)
+    if poly is None or len(poly) == 0 or n == 0:
+        return picked, own
+    take = min(m, len(poly))
+    for a in range(0, n, _CHUNK):
+        b = min(a + _CHUNK, n)
+        gap = poly.points[None] - origin[a:b, None, None, :]  # (c, S, P, 2)
+        dist = np.hypot(gap[..., 0], gap[..., 1])
+        nearest_point = dist.argmin(axis=2)  # (c, S)
+        d = np.take_along_axis(dist, nearest_point[..., None], axis=2)[..., 0]
+        order = np.argsort(d, axis=1, kind="stable")[:, :take]
+        close = np.take_along_axis(d, order, axis=1) <= radius_m
+        picked[a:b, :take] = np.where(close, order, NONE)
+        # The lane the target is on: the nearest lane piece that is close and points its way.
+        tangent = np.take_along_axis(poly.directions[None], nearest_point[..., None, None], axis=2)[:, :, 0]
+        along = tangent[..., 0] * np.cos(heading[a:b, None]) + tangent[..., 1] * np.sin(heading[a:b, None])
+        ok = (poly.lane[None] >= 0) & (d <= OWN_LANE_MAX_M) & (along >= np.cos(OWN_LANE_MAX_HEADING))
+        best = np.where(ok, d, np.inf).argmin(axis=1)
+        found = ok[np.arange(b - a), best]
+        own[a:b] = np.where(found, poly.lane[best], NONE)
+    return picked, own
+
+
+def lane_features(poly: MapPolylines | None, picked: np.ndarray, own: np.ndarray, origin: np.ndarray,
+                  heading: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The selected polylines in each target's frame: (n, m, P, LANE_CHANNELS) float32 and a (n, m)
+    float32 mask; zeros in empty slots."""
+    n, m = picked.shape
+    out = np.zeros((n, m, points, len(LANE_CHANNELS)), np.float32)
+    present = picked >= 0
+    if poly is None or not present.any():
+        return out, present.astype(np.float32)
+    safe = np.where(present, picked, 0)
+    c, s = np.cos(heading)[:, None, None], np.sin(heading)[:, None, None]
+    d = poly.points[safe] - origin[:, None, None, :]
+    t = poly.directions[safe]
+    lane = poly.lane[safe]
+    relation = np.where((own[:, None] >= 0) & (lane >= 0),
+                        poly.relation[np.maximum(own, 0)[:, None], np.maximum(lane, 0)], 0)
+    flags = np.concatenate([np.ones((n, m, 1)), poly.junction[safe][..., None], poly.crosswalk[safe][..., None],
+                            relation[..., None] == np.arange(1, len(RELATIONS) + 1)], axis=-1)
+    out[..., 0] = (c * d[..., 0] + s * d[..., 1]) / POSITION_SCALE_M
+    out[..., 1] = (-s * d[..., 0] + c * d[..., 1]) / POSITION_SCALE_M
+    out[..., 2] = c * t[..., 0] + s * t[..., 1]
+    out[..., 3] = -s * t[..., 0] + c * t[..., 1]
+    out[..., 4:] = flags[:, :, None, :]
+    out *= present[..., None, None]
+    return out, present.astype(np.float32)
+
+
+def select_agents(xy: np.ndarray, frame: np.ndarray, targets: np.ndarray, n_agents: int, radius_m: float
+                  ) -> np.ndarray:
+    """(len(targets), n_agents) rows of each target's nearest other rows of the same frame within the
+    radius, nearest first, NONE for empty slots; ties go to the lower row. `xy` (F, 2) are the current
+    positions of all rows and `frame` (F,) the frame each belongs to."""
+    out = np.full((len(targets), n_agents), NONE, np.int64)
+    if len(targets) == 0:
+        return out
+    order = np.argsort(frame, kind="stable")
+    starts = np.flatnonzero(np.r_[True, frame[order][1:] != frame[order][:-1]])
+    bounds = dict(zip(frame[order][starts].tolist(), zip(starts.tolist(), np.r_[starts[1:], len(order)].tolist(),
+                                                           strict=True), strict=True))
+    by_frame = np.argsort(frame[targets], kind="stable")
+    t_sorted = targets[by_frame]
+    t_frames = frame[t_sorted]
+    t_starts = np.flatnonzero(np.r_[True, t_frames[1:] != t_frames[:-1]])
+    for lo, hi in zip(t_starts.tolist(), np.r_[t_starts[1:], len(t_sorted)].tolist(), strict=True):
+        a, b = bounds[int(t_frames[lo])]
+        rows = order[a:b]
+        mine = t_sorted[lo:hi]
+        gap = xy[mine][:, None, :] - xy[rows][None, :, :]
+        dist = np.hypot(gap[..., 0], gap[..., 1])
+        dist[mine[:, None] == rows[None, :]] = np.inf
+        dist[dist > radius_m] = np.inf
+        take = min(n_agents, len(rows))
+        nearest = np.argsort(dist, axis=1, kind="stable")[:, :take]
+        found = np.isfinite(np.take_along_axis(dist, nearest, axis=1))
+        out[by_frame[lo:hi], :take] = np.where(found, rows[nearest], NONE)
+    return out
+
+
+def agent_features(history: dict[str, np.ndarray], picked: np.ndarray, origin: np.ndarray, heading: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The picked rows' histories (the `history` sub-key's columns) in each target's frame:
+    (n, N, H, AGENT_CHANNELS) float32 and a (n, N) float32 mask; zeros where invalid or empty."""
+    n, k = picked.shape
+    h = history["history_valid"].shape[1]
+    present = picked >= 0
+    if not present.any():
+        return np.zeros((n, k, h, len(AGENT_CHANNELS)), np.float32), np.zeros((n, k), np.float32)
+    safe = np.where(present, picked, 0)
+    valid = history["history_valid"][safe] & present[..., None]
+    c, s = np.cos(heading)[:, None, None], np.sin(heading)[:, None, None]
+    d = history["history_xy"][safe] - origin[:, None, None, :]
+    rel_heading = history["history_rel_heading"][safe] + (history["heading"][safe] - heading[:, None])[..., None]
+    types = history["type"][safe].astype(np.int64)
+    onehot = (types[..., None] == np.arange(len(_TYPE_NAMES))).astype(np.float32)
+    out = np.empty((n, k, h, len(AGENT_CHANNELS)), np.float32)
+    out[..., 0] = (c * d[..., 0] + s * d[..., 1]) / POSITION_SCALE_M
+    out[..., 1] = (-s * d[..., 0] + c * d[..., 1]) / POSITION_SCALE_M
+    out[..., 2] = np.cos(rel_heading)
+    out[..., 3] = np.sin(rel_heading)
+    out[..., 4] = history["history_speed"][safe] / SPEED_SCALE_MPS
+    out[..., 5] = 1.0
+    out[..., 6:] = onehot[:, :, None, :]
+    out *= valid[..., None]
+    return out, (valid.any(axis=-1)).astype(np.float32)
+
+
+@dataclass(frozen=True, slots=True)
+class SceneRows:
+    """What selection found for n targets, kept small: the ONNX inputs of any subset are built from it
+    by `feeds`. `agent_table` holds the `history` columns of the rows that `agents` index."""
+
+    history: np.ndarray  # (n, H, HISTORY_CHANNELS) float32, core.models.inputs.history_inputs
+    origin: np.ndarray  # (n, 2) map frame
+    heading: np.ndarray  # (n,)
+    agents: np.ndarray  # (n, N) rows of agent_table, NONE for empty slots
+    agent_table: dict[str, np.ndarray]
+    lanes: np.ndarray  # (n, M) polylines of `poly`, NONE for empty slots
+    own_lane: np.ndarray  # (n,)
+    poly: MapPolylines | None
+    lane_points: int
+
+    def __len__(self) -> int:
+        return len(self.history)
+
+    def take(self, rows: np.ndarray) -> SceneRows:
+        return SceneRows(self.history[rows], self.origin[rows], self.heading[rows], self.agents[rows],
+                         self.agent_table, self.lanes[rows], self.own_lane[rows], self.poly, self.lane_points)
+
+    def feeds(self, rows: np.ndarray | slice = slice(None)) -> dict[str, np.ndarray]:
+        """The network's inputs for `rows`, by the ONNX input names."""
+        origin, heading = self.origin[rows], self.heading[rows]
+        agents, agent_mask = agent_features(self.agent_table, self.agents[rows], origin, heading)
+        lanes, lane_mask = lane_features(self.poly, self.lanes[rows], self.own_lane[rows], origin, heading,
+                                         self.lane_points)
+        return {"history": self.history[rows], "agents": agents, "agent_mask": agent_mask, "lanes": lanes,
+                "lane_mask": lane_mask}
+
+
+def scene_rows(history: dict[str, np.ndarray], targets: np.ndarray, frame: np.ndarray, poly: MapPolylines | None,
+               n_agents: int, agent_radius_m: float, n_lanes: int, lane_radius_m: float,
+               lane_points: int) -> SceneRows:
+    """Select the context of rows `targets` of a `history` table whose rows belong to frames `frame`
+    (training: every sample of a log, by timestamp; onboard: one frame). Only the rows some target
+    picks are kept for the agent channels."""
+    from core.models.inputs import current_pose, history_inputs
+
+    target_cols = {k: v[targets] for k, v in history.items()}
+    origin, heading = current_pose(target_cols)
+    picked = select_agents(history["history_xy"][:, -1], frame, targets, n_agents, agent_radius_m)
+    used, local = np.unique(picked[picked >= 0], return_inverse=True)
+    agents = np.full(picked.shape, NONE, np.int64)
+    agents[picked >= 0] = local
+    names = ("history_xy", "history_valid", "history_rel_heading", "heading", "history_speed", "type")
+    table = {k: history[k][used] for k in names}
+    lanes, own = select_lanes(poly, origin, heading, n_lanes, lane_radius_m)
+    return SceneRows(history_inputs(target_cols), origin, heading, agents, table, lanes, own, poly, lane_points)
+
+
+def concat_scene_rows(parts: list[SceneRows]) -> SceneRows:
+    """Several SceneRows (logs, frames) as one; all of one map."""
+    offsets = np.cumsum([0] + [len(p.agent_table["type"]) for p in parts[:-1]])
+    agents = np.concatenate([np.where(p.agents >= 0, p.agents + o, NONE) for p, o in zip(parts, offsets, strict=True)])
+    table = {k: np.concatenate([p.agent_table[k] for p in parts]) for k in parts[0].agent_table}
+    return SceneRows(np.concatenate([p.history for p in parts]), np.concatenate([p.origin for p in parts]),
+                     np.concatenate([p.heading for p in parts]), agents, table,
+                     np.concatenate([p.lanes for p in parts]), np.concatenate([p.own_lane for p in parts]),
+                     parts[0].poly, parts[0].lane_points)

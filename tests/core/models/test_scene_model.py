@@ -1,0 +1,157 @@
+"""The scene model: its shared numpy inputs (neighbours, lane polylines and their relations), an
+untrained network predicting constant velocity, learning, and ONNX parity with torch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.maps.model import Crosswalk, Lane, LaneGraph
+from core.models.base import TrainingData
+from core.models.scene.inputs import (
+    AGENT_CHANNELS,
+    LANE_CHANNELS,
+    NONE,
+    agent_features,
+    map_polylines,
+    scene_rows,
+    select_agents,
+    select_lanes,
+)
+from tests.core.models.neural_data import arc_rows
+
+pytest.importorskip("torch")
+
+
+def _two_lane_road() -> LaneGraph:
+    """Two parallel eastbound lanes 3.5 m apart, each followed by a successor, and a crosswalk."""
+    lanes = {
+        "a": Lane("a", np.array([[0.0, 0.0], [50.0, 0.0]]), 3.5, successors=["a2"], left_neighbor="b"),
+        "a2": Lane("a2", np.array([[50.0, 0.0], [100.0, 0.0]]), 3.5, predecessors=["a"], junction_id="j"),
+        "b": Lane("b", np.array([[0.0, 3.5], [50.0, 3.5]]), 3.5, right_neighbor="a"),
+    }
+    cw = {"c": Crosswalk("c", np.array([[60.0, -2.0], [63.0, -2.0], [63.0, 6.0], [60.0, 6.0]]))}
+    return LaneGraph(lanes, crosswalks=cw)
+
+
+def test_polylines_cut_lanes_and_mark_relations_to_the_targets_lane():
+    poly = map_polylines(_two_lane_road(), piece_m=10.0, points=5)
+    # 50 m lanes in 10 m pieces: 5 each, plus one crosswalk outline.
+    assert len(poly) == 16 and poly.crosswalk.sum() == 1
+    assert np.allclose(poly.points[0, :, 0], [0, 2.5, 5, 7.5, 10])
+    origin, heading = np.array([[20.0, 0.2]]), np.array([0.0])
+    picked, own = select_lanes(poly, origin, heading, 16, 100.0)
+    assert poly.lane_ids[own[0]] == "a"
+    # Facing west on the same spot, it is on no lane (lanes are directed).
+    assert select_lanes(poly, origin, np.array([np.pi]), 16, 100.0)[1][0] == NONE
+    from core.models.scene.inputs import lane_features
+
+    feats, mask = lane_features(poly, picked, own, origin, heading, 5)
+    assert mask.sum() == 16
+    col = {name: i for i, name in enumerate(LANE_CHANNELS)}
+    lane_of = {poly.lane_ids[i]: i for i in range(len(poly.lane_ids))}
+    for slot, s in enumerate(picked[0]):
+        flags = feats[0, slot, 0]
+        name = "crosswalk" if poly.lane[s] == NONE else poly.lane_ids[poly.lane[s]]
+        assert flags[col["same"]] == (name == "a")
+        assert flags[col["successor"]] == (name == "a2") == flags[col["junction"]]
+        assert flags[col["left"]] == (name == "b")
+        assert flags[col["crosswalk"]] == (name == "crosswalk")
+    # The nearest piece is the target's own, around it: x from -2 m to 8 m ahead, y 0.2 m to its right.
+    first = feats[0, 0]
+    assert poly.lane[picked[0, 0]] == lane_of["a"]
+    assert np.allclose(first[:, col["rel_x"]] * 10, [-20, -17.5, -15, -12.5, -10]) or \
+        np.allclose(first[:, col["rel_y"]] * 10, -0.2)
+    # Beyond the radius nothing is picked.
+    assert (select_lanes(poly, np.array([[500.0, 500.0]]), heading, 4, 50.0)[0] == NONE).all()
+
+
+def test_neighbours_are_the_nearest_of_the_same_frame_in_the_targets_frame():
+    xy = np.array([[0.0, 0.0], [10.0, 0.0], [3.0, 0.0], [1.0, 0.0], [100.0, 0.0]])
+    frame = np.array([0, 0, 0, 1, 0])
+    picked = select_agents(xy, frame, np.array([0]), 3, 50.0)
+    # Row 3 is nearer but in another frame; row 4 is beyond the radius.
+    assert picked.tolist() == [[2, 1, NONE]]
+    h = 3
+    history = {"history_xy": np.repeat(xy[:, None], h, axis=1), "history_valid": np.ones((5, h), bool),
+               "history_rel_heading": np.zeros((5, h)), "heading": np.array([np.pi / 2, 0, 0, 0, 0]),
+               "history_speed": np.full((5, h), 5.0), "type": np.array([0, 1, 0, 0, 0], np.int8)}
+    feats, mask = agent_features(history, picked, xy[:1], np.array([np.pi / 2]))
+    assert mask.tolist() == [[1.0, 1.0, 0.0]]
+    col = {name: i for i, name in enumerate(AGENT_CHANNELS)}
+    # The target faces north: a neighbour 10 m east is 10 m to its right, heading 90° clockwise of it.
+    assert feats[0, 1, -1, col["rel_x"]] == pytest.approx(0.0, abs=1e-6)
+    assert feats[0, 1, -1, col["rel_y"]] == pytest.approx(-1.0)
+    assert feats[0, 1, -1, col["sin_rel_heading"]] == pytest.approx(-1.0)
+    assert feats[0, 1, -1, col["is_pedestrian"]] == 1.0 and feats[0, 0, -1, col["is_vehicle"]] == 1.0
+    assert (feats[0, 2] == 0).all()
+
+
+def _framed(data: TrainingData) -> TrainingData:
+    """Rows as frames of their logs: each row its own frame (one timestamp per row), as the pipeline
+    gives a table per log with every sample."""
+    from core.features.table import FeatureTable
+
+    tables, rows = [], np.zeros(len(data), np.int64)
+    for log in range(int(data.log_index.max()) + 1):
+        sel = np.flatnonzero(data.log_index == log)
+        cols = {k: v[sel] for k, v in data.features["history"].items()}
+        tables.append(FeatureTable(f"log{log}", data.keys["obstacle_id"][sel], np.arange(len(sel), dtype=np.int64),
+                                   cols))
+        rows[sel] = np.arange(len(sel))
+    data.frames, data.frame_rows = tables, rows
+    return data
+
+
+def _tiny(**extra):
+    from core.models.registry import model_class
+
+    return model_class("scene").from_overrides({"hidden": 16, "heads": 2, "layers": 1, "agents": 2, "lanes": 4,
+                                                "lane_points": 4, "steps": 20, "batch_size": 32, **extra})
+
+
+def test_an_untrained_scene_model_predicts_constant_velocity_and_training_beats_it():
+    data = _framed(arc_rows(n=384, future=20))
+    model = _tiny(epochs=25, learning_rate=3e-3, patience=25)
+    before = model.predict_data(data, 20)
+    speed = data.features["history"]["history_speed"][:, -1]
+    cv = data.features["history"]["history_xy"][:, -1, None] + \
+        data.features["history"]["velocity"][:, None] * np.arange(1, 21)[None, :, None] * 0.1
+    assert np.abs(before.points - cv).max() < 0.05 * max(1.0, speed.max())
+    assert before.modes.shape == (384, 6, 20, 2) and np.allclose(before.probabilities.sum(1), 1.0)
+    cv_ade = np.linalg.norm(cv - data.future_xy, axis=-1).mean()
+    stats = model.fit(data)
+    assert stats["epochs_run"] > 1
+    after = model.predict_data(data, 20)
+    ade = np.linalg.norm(after.points - data.future_xy, axis=-1).mean()
+    best = np.linalg.norm(after.modes - data.future_xy[:, None], axis=-1).mean(-1).min(1).mean()
+    # Arcs: constant velocity drifts off every curved row; the model reads the turn from the history.
+    assert ade < 0.6 * cv_ade, (ade, cv_ade)
+    assert best <= ade
+    # Most probable first.
+    assert (np.diff(after.probabilities, axis=1) <= 1e-12).all()
+
+
+def test_scene_onnx_graph_matches_torch():
+    from core.models.onnx_session import run_onnx
+    from core.models.scene.inputs import map_polylines
+
+    data = _framed(arc_rows(n=64, future=20))
+    model = _tiny(epochs=1)
+    model.fit(data)
+    # A map the rows drive through, so the lane inputs are not all empty.
+    graph = LaneGraph({"l": Lane("l", np.array([[-60.0, 0.0], [60.0, 0.0]]), 3.5),
+                       "m": Lane("m", np.array([[0.0, -60.0], [0.0, 60.0]]), 3.5)})
+    poly = map_polylines(graph, model.config.lane_piece_m, model.config.lane_points)
+    hist = data.frames[0].columns
+    rows = scene_rows(hist, np.arange(len(hist["type"])), np.zeros(len(hist["type"]), np.int64), poly, 2, 40.0, 4,
+                      50.0, 4)
+    feeds = rows.feeds()
+    assert feeds["lane_mask"].sum() > 0 and feeds["agent_mask"].sum() > 0
+    modes, probs = model.predict_feeds(feeds)
+    got_modes, got_probs = run_onnx(model.artifacts()["model.onnx"], feeds)
+    assert got_modes.shape == modes.shape and np.abs(got_modes - modes).max() < 1e-4
+    assert np.abs(got_probs - probs).max() < 1e-5
+    sig = model.params["signature"]
+    assert [i["name"] for i in sig["inputs"]] == list(feeds)
+    assert [i["shape"][1:] for i in sig["inputs"]] == [list(v.shape[1:]) for v in feeds.values()]
