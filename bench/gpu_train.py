@@ -1,12 +1,15 @@
-"""Training throughput of the semantic map + LSTM: `--steps` optimiser steps at `--px` px and batch
-`--batch` on CUDA with bf16 autocast and channels_last (CPU in fp32 where there is no GPU), fed by the
-real data loader — rasters rendered per sample from the cached static layer in DataLoader workers.
+"""Training throughput of the semantic map + LSTM (`--model semantic_lstm`, the default) or of the scene
+model (`--model scene`): `--steps` optimiser steps at batch `--batch` on CUDA with bf16 autocast (and
+channels_last for the CNN; CPU in fp32 where there is no GPU), fed by the real data loader — rasters
+rendered per sample from the cached static layer, or the scene model's neighbour and polyline inputs
+built per batch from the selection, in DataLoader workers.
 
 Prints training samples/s, the loader's own samples/s (iterated alone, no model) and peak GPU memory.
 The data is a simulated area (core.sim) built in-process, so the script needs nothing but the code.
 
     .venv/bin/python bench/gpu_train.py                       # 200 steps, 224 px, batch 128, CUDA if any
     .venv/bin/python bench/gpu_train.py --steps 2 --batch 4 --px 64 --width-mult 0.25 --device cpu  # smoke
+    .venv/bin/python bench/gpu_train.py --model scene --batch 256 --device cpu --workers 0
 """
 
 from __future__ import annotations
@@ -31,8 +34,10 @@ from core.logs.contract import Topics  # noqa: E402
 from core.logs.reader import read_log  # noqa: E402
 from core.logs.tracks import tracks_from_log  # noqa: E402
 from core.maps.io import load_map  # noqa: E402
+from core.models.inputs import to_obstacle_points  # noqa: E402
 from core.models.lstm.model import SemanticLSTMModel, TrajectoryDataset  # noqa: E402
 from core.models.neural.training import pick_device, to_device  # noqa: E402
+from core.models.scene.model import SceneDataset, SceneModel, polylines_for, rows_of  # noqa: E402
 from core.pipeline.config import JobConfig  # noqa: E402
 from core.pipeline.steps import windows_for  # noqa: E402
 from core.raster import RasterConfig, render_static_layer  # noqa: E402
@@ -40,7 +45,7 @@ from core.raster.source import SceneRasterSource  # noqa: E402
 from core.sim import generate_demo_area  # noqa: E402
 
 
-def build_dataset(logs: int, duration_s: float, px: int, tmp: Path) -> TrajectoryDataset:
+def _windows(logs: int, duration_s: float, tmp: Path):  # noqa: ANN202
     area = generate_demo_area(tmp, n_logs=logs, duration_s=duration_s, encoding="protobuf")
     graph = load_map(Path(area["map"]).read_bytes())
     tracks = [tracks_from_log(read_log(Path(p), Topics())) for p in area["logs"]]
@@ -48,10 +53,24 @@ def build_dataset(logs: int, duration_s: float, px: int, tmp: Path) -> Trajector
     hist = [extract_history(f"log{i}", t, cfg.history) for i, t in enumerate(tracks)]
     labels = [annotate_tracks(f"log{i}", t, cfg.annotate) for i, t in enumerate(tracks)]
     data, _ = windows_for(hist, labels, cfg, training=True)
+    keep = np.flatnonzero(data.future_valid[:, 0] & data.features["history"]["history_valid"][:, -1])
+    return data, keep, graph, tracks
+
+
+def build_dataset(logs: int, duration_s: float, px: int, tmp: Path) -> TrajectoryDataset:
+    data, keep, graph, tracks = _windows(logs, duration_s, tmp)
     raster_cfg = RasterConfig(output_px=px)
     data.rasters = SceneRasterSource(render_static_layer(graph, raster_cfg), raster_cfg, tracks)
-    keep = np.flatnonzero(data.future_valid[:, 0] & data.features["history"]["history_valid"][:, -1])
     return TrajectoryDataset(data.take(keep), 30, data.rasters)
+
+
+def build_scene_dataset(logs: int, duration_s: float, tmp: Path, model: SceneModel) -> SceneDataset:
+    data, keep, graph, _ = _windows(logs, duration_s, tmp)
+    sub = data.take(keep)
+    sub.lane_graph = graph
+    rows = rows_of(sub, polylines_for(graph, model.config), model.config)
+    target = to_obstacle_points(sub.future_xy[:, :30], rows.origin, rows.heading).astype(np.float32)
+    return SceneDataset(rows, target, sub.future_valid[:, :30].copy())
 
 
 def loader(ds: TrajectoryDataset, batch: int, workers: int, pin: bool) -> DataLoader:
@@ -62,6 +81,7 @@ def loader(ds: TrajectoryDataset, batch: int, workers: int, pin: bool) -> DataLo
 
 def main() -> None:
     p = argparse.ArgumentParser()
+    p.add_argument("--model", default="semantic_lstm", choices=["semantic_lstm", "scene"])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=10, help="steps before the clock starts")
     p.add_argument("--batch", type=int, default=128)
@@ -75,9 +95,15 @@ def main() -> None:
     args = p.parse_args()
     device = pick_device(args.device)
     with tempfile.TemporaryDirectory() as tmp:
-        ds = build_dataset(args.logs, args.duration_s, args.px, Path(tmp))
-        model = SemanticLSTMModel.from_overrides({"raster_px": args.px, "width_mult": args.width_mult})
-        net = model.net.to(device).to(memory_format=torch.channels_last)
+        raster = args.model == "semantic_lstm"
+        if raster:
+            ds = build_dataset(args.logs, args.duration_s, args.px, Path(tmp))
+            model = SemanticLSTMModel.from_overrides({"raster_px": args.px, "width_mult": args.width_mult})
+            net = model.net.to(device).to(memory_format=torch.channels_last)
+        else:
+            model = SceneModel.from_overrides({"batch_size": args.batch})
+            ds = build_scene_dataset(args.logs, args.duration_s, Path(tmp), model)
+            net = model.net.to(device)
         opt = torch.optim.AdamW(net.parameters(), lr=1e-3)
         autocast = device.type == "cuda"
         warmup = min(args.warmup, max(args.steps - 1, 0))
@@ -103,7 +129,7 @@ def main() -> None:
                     torch.cuda.synchronize()
                 t0, wait = time.perf_counter(), 0.0
             tw = time.perf_counter()
-            batch = to_device(next(it), device, channels_last=True)
+            batch = to_device(next(it), device, channels_last=raster)
             wait += time.perf_counter() - tw
             with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
                 loss, _ = model.loss(net, batch)
@@ -116,7 +142,8 @@ def main() -> None:
         timed = args.steps - warmup
         figures = {
             "device": torch.cuda.get_device_name() if device.type == "cuda" else f"cpu ({os.cpu_count()} cores)",
-            "px": args.px, "batch": args.batch, "steps_timed": timed, "bf16": autocast,
+            "model": args.model, "px": args.px if raster else None, "batch": args.batch, "steps_timed": timed,
+            "bf16": autocast,
             "train_samples_per_s": round(timed * args.batch / elapsed, 1),
             "loader_samples_per_s": round(loader_sps, 1), "loader_workers": args.workers,
             "share_of_step_waiting_for_data": round(wait / elapsed, 3),

@@ -1,6 +1,7 @@
 """One sample prediction drawn over its semantic-map raster (core/pipeline/samples.py): the history,
 the ground-truth future, each model's predicted trajectory with 1σ and 2σ ellipses of its covariance
-every second, and the generator's top-k trajectories, faded by probability.
+every second, a multi-modal model's other modes thinner and faded by probability with the probability
+at each mode's end, and the generator's top-k trajectories, faded by probability.
 
 Everything is drawn in the raster's pixel frame, through the sample's own world -> raster matrix and
 the rasterizer's point transform (core.raster.transforms), so a trajectory lands on the pixels the model
@@ -45,6 +46,8 @@ def sample_png(sample: dict[str, Any], step_s: float, raster_px: int, model_name
             ax.plot(uv[:, 0], uv[:, 1], color=colour, lw=1.6, label=name, path_effects=THIN_OUTLINE)
             if pred.get("cov") is not None:
                 _ellipses(ax, matrix, pred["xy"], pred["cov"], step_s, colour)
+            if pred.get("modes"):
+                _modes(ax, matrix, pred["modes"], pred["probabilities"], colour, raster_px)
         # Dashed and on top: a generated trajectory often runs along a model's line.
         for i, gen in enumerate(sample.get("generated") or []):
             uv = _uv(matrix, gen["xy"])
@@ -60,6 +63,21 @@ def sample_png(sample: dict[str, Any], step_s: float, raster_px: int, model_name
         buf = io.BytesIO()
         fig.savefig(buf, format="png", metadata={"Software": None})
         return buf.getvalue()
+
+
+def _modes(ax, matrix: np.ndarray, modes: list, probabilities: list, colour: str,  # noqa: ANN001 - an Axes
+           px: int) -> None:
+    """Every mode (the first, most probable, is the model's line already drawn): thin, its opacity its
+    probability, labelled with the probability where it ends inside the view."""
+    top = max(probabilities) or 1.0
+    for k, (mode, p) in enumerate(zip(modes, probabilities, strict=True)):
+        uv = _uv(matrix, mode)
+        if k:
+            ax.plot(uv[:, 0], uv[:, 1], color=colour, lw=1.0, alpha=0.25 + 0.75 * p / top, path_effects=THIN_OUTLINE)
+        end = uv[-1]
+        if 0 <= end[0] < px and 0 <= end[1] < px:
+            ax.text(end[0], end[1], f"{p:.2f}", color=colour, fontsize=6, ha="left", va="bottom",
+                    path_effects=THIN_OUTLINE)
 
 
 def _uv(matrix: np.ndarray, xy: list) -> np.ndarray:

@@ -81,9 +81,11 @@ def stack_windows(scenes: Sequence[SceneTables], rows_of: Callable[[FeatureTable
     """The chosen rows of several scenes as one TrainingData with `history` and `pedestrian` features;
     log_index is the scene's position in `scenes` (validation splits hold out whole scenes)."""
     feats: dict[str, dict[str, list[np.ndarray]]] = {"history": {}, "pedestrian": {}}
-    fut, val, log_index, obstacle, stamps, road = [], [], [], [], [], []
+    fut, val, log_index, obstacle, stamps, road, frame_rows = [], [], [], [], [], [], []
     for i, s in enumerate(scenes):
-        h = s.history.take(rows_of(s.history))
+        rows = rows_of(s.history)
+        frame_rows.append(rows)
+        h = s.history.take(rows)
         for sub, table in (("history", h), ("pedestrian", s.pedestrian.take(s.pedestrian.align_to(h)))):
             for name, col in table.columns.items():
                 feats[sub].setdefault(name, []).append(col)
@@ -97,8 +99,10 @@ def stack_windows(scenes: Sequence[SceneTables], rows_of: Callable[[FeatureTable
     features = {sub: {k: np.concatenate(v) for k, v in cols.items()} for sub, cols in feats.items()}
     keys = {"road_test_id": np.concatenate(road), "obstacle_id": np.concatenate(obstacle),
             "timestamp_ns": np.concatenate(stamps)}
+    # Each scene's whole history table rides along: the scene model reads a window's neighbours there.
     return TrainingData(features, np.concatenate(fut).astype(np.float64), np.concatenate(val), step_s, keys=keys,
-                        log_index=np.concatenate(log_index))
+                        log_index=np.concatenate(log_index), frames=[s.history for s in scenes],
+                        frame_rows=np.concatenate(frame_rows).astype(np.int64))
 
 
 def window_rows(stride_steps: int, min_history_points: int) -> Callable[[FeatureTable], np.ndarray]:

@@ -79,7 +79,8 @@ def choose_rows(data: TrainingData, min_future_steps: int, count: int, moving_th
 
 
 def predictions(models: dict[str, PredictionModel], data: TrainingData, steps: int) -> list[dict[str, Any]]:
-    """Per row of `data`, {model: {"xy", "cov"}} for every trajectory model that evaluates on it."""
+    """Per row of `data`, {model: {"xy", "cov"}} for every trajectory model that evaluates on it; a
+    multi-modal model adds "modes" (each mode's points, most probable first) and "probabilities"."""
     out: list[dict[str, Any]] = [{} for _ in range(len(data))]
     for name, model in models.items():
         if model.output != OutputKind.TRAJECTORY or skip_reason(model, data) is not None:
@@ -91,6 +92,9 @@ def predictions(models: dict[str, PredictionModel], data: TrainingData, steps: i
         for k, r in enumerate(rows.tolist()):
             cov = None if pred.covariances is None else _round(pred.covariances[k], 4)
             out[r][name] = {"xy": _round(pred.points[k], 3), "cov": cov}
+            if pred.modes is not None:
+                out[r][name]["modes"] = _round(pred.modes[k], 3)
+                out[r][name]["probabilities"] = _round(pred.probabilities[k], 4)
     return out
 
 

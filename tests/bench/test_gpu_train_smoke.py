@@ -21,3 +21,13 @@ def test_gpu_train_runs_on_cpu_with_a_tiny_config(tmp_path):
     assert figures["train_samples_per_s"] > 0 and figures["loader_samples_per_s"] > 0
     assert figures["bf16"] is False and figures["peak_gpu_memory_gib"] is None  # CPU: fp32, no GPU memory
     assert figures["dataset_samples"] > 100 and figures["final_loss"] > 0
+
+
+def test_gpu_train_measures_the_scene_model_too(tmp_path):
+    out = tmp_path / "figures.json"
+    subprocess.run([sys.executable, str(ROOT / "bench" / "gpu_train.py"), "--model", "scene", "--steps", "3",
+                    "--warmup", "1", "--batch", "8", "--device", "cpu", "--workers", "0", "--logs", "1",
+                    "--duration-s", "20", "--json", str(out)], check=True, cwd=ROOT, capture_output=True, timeout=600)
+    figures = json.loads(out.read_text())
+    assert figures["model"] == "scene" and figures["px"] is None and figures["steps_timed"] == 2
+    assert figures["train_samples_per_s"] > 0 and figures["final_loss"] > 0

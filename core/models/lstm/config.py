@@ -5,7 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from core.checks import number
+from core.errors import ConfigError
 from core.models.neural.training_config import TrainingConfig
+
+# The point losses core/models/lstm/model.py implements (the uncertainty model's NLL aside).
+LSTM_LOSSES = ("mse", "distance")
 
 
 @dataclass(frozen=True)
@@ -15,6 +19,10 @@ class LSTMConfig(TrainingConfig):
     hidden: int = 128
     embed: int = 64
     velocity_prior: bool = True  # predict corrections to constant velocity (net.TrajectoryNet)
+    # mse: squared error; distance: mean Euclidean error, what ADE measures. With squared errors the
+    # LSTM traded its near steps for the far ones and lost to constant velocity at 1 s (docs/models.md).
+    loss: str = "distance"
+    patience: int = 8
 
     def __post_init__(self) -> None:
         TrainingConfig.__post_init__(self)
@@ -22,10 +30,15 @@ class LSTMConfig(TrainingConfig):
         number("models.lstm", "step_s", self.step_s, 0.0, 1.0, open_lo=True)
         number("models.lstm", "hidden", self.hidden, 4, 4096, integer=True)
         number("models.lstm", "embed", self.embed, 4, 4096, integer=True)
+        if self.loss not in LSTM_LOSSES:
+            raise ConfigError(f"models.lstm.loss must be one of {list(LSTM_LOSSES)}", section="models.lstm", key="loss")
 
 
 @dataclass(frozen=True)
 class SemanticLSTMConfig(LSTMConfig):
+    # The paper's models as the paper trains them: squared error, and the loop's default patience.
+    loss: str = "mse"
+    patience: int = 4
     batch_size: int = 32
     map_dim: int = 128  # CNN feature concatenated with the decoder's hidden state
     width_mult: float = 1.0  # MobileNetV2 width multiplier

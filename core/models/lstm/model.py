@@ -22,7 +22,7 @@ from core.models.inputs import (
     to_obstacle_points,
 )
 from core.models.lstm.config import LSTMConfig, SemanticLSTMConfig
-from core.models.lstm.net import TrajectoryNet, gaussian_nll, masked_mse
+from core.models.lstm.net import TrajectoryNet, gaussian_nll, masked_distance, masked_mse
 from core.models.neural import onnx_export
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
@@ -91,7 +91,7 @@ class NeuralTrajectoryModel(TorchModel):
 
     def loss(self, net: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, int]:
         pred = net(batch["history"], batch.get("raster"))
-        fn = gaussian_nll if self.uncertainty else masked_mse
+        fn = gaussian_nll if self.uncertainty else {"mse": masked_mse, "distance": masked_distance}[self.config.loss]
         return fn(pred, batch["target"], batch["valid"]), int(batch["history"].shape[0])
 
     def fit(self, data: TrainingData) -> dict[str, Any]:

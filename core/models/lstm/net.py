@@ -111,6 +111,15 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) ->
     return (err * w).sum() / w.sum().clamp(min=1.0)
 
 
+def masked_distance(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Mean Euclidean error in m / POSITION_SCALE over the valid future steps (ε keeps the gradient finite
+    at zero error): what ADE measures, so the near steps are not traded for the far ones as squared
+    errors dominated by the 3 s points would."""
+    err = ((pred[..., :2] - target) / POSITION_SCALE_M).pow(2).sum(-1).add(1e-12).sqrt()
+    w = valid.to(err.dtype)
+    return (err * w).sum() / w.sum().clamp(min=1.0)
+
+
 def gaussian_nll(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """Bivariate Gaussian negative log-likelihood per valid step (in scaled units, so it is O(1))."""
     p = pred.float() / torch.tensor([POSITION_SCALE_M] * 4 + [1.0], device=pred.device)

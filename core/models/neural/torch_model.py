@@ -16,8 +16,10 @@ from core.errors import ConfigError
 from core.models.base import PredictionModel
 from core.models.neural.training import Checkpointer, Progress, TrainingConfig
 
-# Config fields that do not change the network's shape (a warm start may differ in them).
-_NOT_ARCHITECTURE = {f.name for f in dataclasses.fields(TrainingConfig)} | {"init_weights"}
+# Config fields that do not change the network's shape (a warm start may differ in them): training's,
+# and the losses'.
+_NOT_ARCHITECTURE = {f.name for f in dataclasses.fields(TrainingConfig)} | {
+    "init_weights", "loss", "mode_loss_weight", "top_loss_weight", "central_loss_weight"}
 
 
 class TorchModel(PredictionModel):

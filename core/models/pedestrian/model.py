@@ -31,7 +31,7 @@ from core.models.inputs import (
     to_map_points,
     to_obstacle_points,
 )
-from core.models.lstm.net import masked_mse
+from core.models.lstm.net import masked_distance, masked_mse
 from core.models.neural import onnx_export
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
@@ -45,14 +45,6 @@ from core.models.pedestrian.inputs import NEIGHBOUR_CHANNELS, neighbour_inputs
 PREDICT_BATCH = 256
 PEDESTRIAN = TYPE_CODES["pedestrian"]
 MASKED_SCORE = -1e4  # added to masked attention scores: exp() underflows to 0, and no -inf to make NaN
-
-
-def masked_distance(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Mean Euclidean error in m / POSITION_SCALE over the valid future steps (ε keeps the gradient finite
-    at zero error)."""
-    err = ((pred[..., :2] - target) / POSITION_SCALE_M).pow(2).sum(-1).add(1e-12).sqrt()
-    w = valid.to(err.dtype)
-    return (err * w).sum() / w.sum().clamp(min=1.0)
 
 
 LOSSES = {"mse": masked_mse, "distance": masked_distance}

@@ -24,10 +24,11 @@ class SceneConfig(TrainingConfig):
     lane_points: int = 8  # P points per polyline
     lane_piece_m: float = 14.0  # lanes are cut into pieces of this length
     mode_loss_weight: float = 0.5  # cross-entropy on the winning mode, beside its regression
-    top_loss_weight: float = 0.3  # regression of the most probable mode as well (net.multimodal_loss)
+    top_loss_weight: float = 0.1  # regression of the most probable mode as well (net.multimodal_loss)
+    central_loss_weight: float = 1.0  # regression of mode 0 on every sample (net.multimodal_loss)
     batch_size: int = 256  # the 2-core CPU's best throughput (docs/models.md)
-    epochs: int = 30
-    patience: int = 8  # the winner-takes-all validation loss is noisy from epoch to epoch
+    epochs: int = 40
+    patience: int = 10  # the winner-takes-all validation loss is noisy from epoch to epoch
 
     def __post_init__(self) -> None:
         TrainingConfig.__post_init__(self)
@@ -46,5 +47,6 @@ class SceneConfig(TrainingConfig):
         number(s, "lane_piece_m", self.lane_piece_m, 1.0, 200.0)
         number(s, "mode_loss_weight", self.mode_loss_weight, 0.0, 100.0)
         number(s, "top_loss_weight", self.top_loss_weight, 0.0, 100.0)
+        number(s, "central_loss_weight", self.central_loss_weight, 0.0, 100.0)
         if self.hidden % self.heads:
             raise ConfigError("models.scene.hidden must be a multiple of heads", section=s, key="heads")

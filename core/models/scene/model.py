@@ -91,7 +91,8 @@ class SceneModel(TorchModel):
     def loss(self, net: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, int]:
         modes, logits = net(*(batch[k] for k in INPUT_NAMES))
         c = self.config
-        return (multimodal_loss(modes, logits, batch["target"], batch["valid"], c.mode_loss_weight, c.top_loss_weight),
+        return (multimodal_loss(modes, logits, batch["target"], batch["valid"], c.mode_loss_weight, c.top_loss_weight,
+                                c.central_loss_weight),
                 int(batch["history"].shape[0]))
 
     def fit(self, data: TrainingData) -> dict[str, Any]:

@@ -127,7 +127,7 @@ class SceneExport(nn.Module):
 
 
 def multimodal_loss(modes: torch.Tensor, logits: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
-                    mode_weight: float, top_weight: float = 0.0) -> torch.Tensor:
+                    mode_weight: float, top_weight: float = 0.0, central_weight: float = 0.0) -> torch.Tensor:
     """Winner-takes-all: the mode nearest the ground truth at its last valid step (Argoverse picks by
     endpoint) is regressed with a smooth L1 over the valid steps, and its index is the cross-entropy
     target of the scores. Metres in, metres out."""
@@ -139,6 +139,9 @@ def multimodal_loss(modes: torch.Tensor, logits: torch.Tensor, target: torch.Ten
     best = (end_pred - end_true).norm(dim=-1).argmin(dim=1)
     rows = torch.arange(len(best), device=best.device)
     loss = _regression(modes[rows, best], target, v) + mode_weight * F.cross_entropy(logits, best)
+    if central_weight > 0:
+        # Mode 0 regressed on every sample: the central guess, which the others leave to specialise.
+        loss = loss + central_weight * _regression(modes[:, 0], target, v)
     if top_weight > 0:
         # The most probable mode is what a single-trajectory consumer reads (and ADE / FDE score):
         # regressing it too keeps it a good guess on its own, where WTA alone lets it specialise.
