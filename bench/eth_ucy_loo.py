@@ -1,8 +1,15 @@
-"""Leave-one-scene-out on ETH/UCY: the pedestrian model against constant velocity, ADE/FDE at 1 s and 3 s.
+"""Leave-one-scene-out on ETH/UCY: the pedestrian model (or the scene model) against constant velocity,
+ADE/FDE at 1 s and 3 s.
 
     .venv/bin/python bench/eth_ucy_loo.py [--data ../shared/data/eth-ucy] [--epochs 8]
         [--max-train-samples 12000] [--loss mse|distance] [--threads 1] [--seed 0]
         [--validation-fraction 0] [--json out.json]
+    .venv/bin/python bench/eth_ucy_loo.py --model scene [--protocol literature]
+
+`--model scene` trains the scene model's pedestrian variant (neighbours of every type; ETH/UCY has no
+map) and adds the multi-modal figures. `--protocol literature` is the field's: 8 observed and 12
+predicted points at 0.4 s (a 3.2 s history, sampled here at 0.1 s, and 4.8 s scored at every 0.4 s),
+k = 1 and k = 20 (the scene model then predicts 20 modes).
 
 Imports every scene (core.importers.eth_ucy) into a temporary directory, builds the product's feature
 tables (core.evaluation.pedestrian_protocol.scene_tables), then for each scene trains the model on the
@@ -31,19 +38,32 @@ from core.evaluation.pedestrian_protocol import (
     leave_one_scene_out,
     scene_tables,
 )
+from core.features.annotate import AnnotateConfig
+from core.features.history import HistoryConfig
 from core.importers.eth_ucy import import_eth_ucy
 from core.models.pedestrian.model import PedestrianConfig, PedestrianModel
+from core.models.scene.config import SceneConfig
+from core.models.scene.model import SceneModel
+
+# The field's protocol: 8 observed / 12 predicted at 0.4 s, best of 20.
+LITERATURE = {"history_steps": 32, "horizon_s": 4.8, "score_every_steps": 4, "modes": 20}
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared/data/eth-ucy"
 
 
-def cells(fold: FoldResult, which: str = "metrics") -> list[str]:
+def cells(fold: FoldResult, model: str, which: str = "metrics") -> list[str]:
     out = []
-    for name in (PedestrianModel.name, BASELINE):
+    for name in (model, BASELINE):
         for m in getattr(fold, which)[name]:
             out.append("—" if m.ade_m is None else f"{m.ade_m:.3f} / {m.fde_m:.3f}")
     counts = [str(m.count) for m in getattr(fold, which)[BASELINE]]
-    return counts + out
+    best = [f"{m.multimodal[k]['min_ade_m']:.3f} / {m.multimodal[k]['min_fde_m']:.3f}"
+            for m in getattr(fold, which)[model] for k in sorted(m.multimodal) if k > 1 and m.count]
+    return counts + out + best
+
+
+def _mean_best(folds: list[FoldResult], which: str, model: str, horizon: int, k: int) -> float:
+    return sum(getattr(f, which)[model][horizon].multimodal[k]["min_ade_m"] for f in folds) / len(folds)
 
 
 def main() -> None:
@@ -59,43 +79,65 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (the machine is shared)")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--model", choices=("pedestrian", "scene"), default="pedestrian")
+    parser.add_argument("--protocol", choices=("ours", "literature"), default="ours",
+                        help="ours: 2 s / 3 s at 0.1 s; literature: 8 / 12 points at 0.4 s, k = 20")
     parser.add_argument("--json", type=Path, default=None, help="also write the folds here")
     args = parser.parse_args()
     files = sorted(args.data.glob("*.txt"))
     if not files:
         raise SystemExit(f"no ETH/UCY scenes under {args.data}")
     torch.set_num_threads(args.threads)
-    config = PedestrianConfig(epochs=args.epochs, max_train_samples=args.max_train_samples,
-                              batch_size=args.batch_size, learning_rate=args.learning_rate, loss=args.loss,
-                              validation_fraction=args.validation_fraction, seed=args.seed, device=args.device,
-                              patience=max(4, args.epochs))
+    lit = args.protocol == "literature"
+    common = {"epochs": args.epochs, "max_train_samples": args.max_train_samples,
+              "validation_fraction": args.validation_fraction, "seed": args.seed, "device": args.device,
+              "patience": max(4, args.epochs)}
+    if args.model == "pedestrian":
+        config = PedestrianConfig(**common, batch_size=args.batch_size, learning_rate=args.learning_rate,
+                                  loss=args.loss, steps=48 if lit else 30)
+        make = lambda: PedestrianModel(config)  # noqa: E731
+    else:
+        config = SceneConfig(**common, steps=48 if lit else 30, modes=LITERATURE["modes"] if lit else 6)
+        make = lambda: SceneModel(config)  # noqa: E731
+    protocol = ProtocolConfig(horizons_s=(LITERATURE["horizon_s"],), score_every_steps=LITERATURE["score_every_steps"],
+                              mode_counts=(1, LITERATURE["modes"])) if lit else ProtocolConfig()
+    history = HistoryConfig(history_steps=LITERATURE["history_steps"]) if lit else HistoryConfig()
+    labels = AnnotateConfig(horizon_s=max(protocol.horizons_s))
     print(f"machine: {describe()}; torch {torch.__version__}, {torch.get_num_threads()} thread(s)")
-    print(f"config: {json.dumps(dataclasses.asdict(config))}")
+    print(f"model {args.model}, protocol {args.protocol}; config: {json.dumps(dataclasses.asdict(config))}")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         imported = import_eth_ucy(files, tmp)
-        scenes = [scene_tables(s.log_path) for s in imported]
+        scenes = [scene_tables(s.log_path, history=history, annotate=labels) for s in imported]
     print(f"import + features: {time.perf_counter() - t0:.1f} s, "
           f"{sum(s.n_samples for s in imported)} samples in {len(imported)} scenes")
+    hs = " | ".join(f"{h:g} s" for h in protocol.horizons_s)
+    k = [c for c in protocol.mode_counts if c > 1]
+    header = (f"| held-out scene | train windows | N {hs} | {args.model} {hs} ADE / FDE | CV {hs} ADE / FDE "
+              + "".join(f"| {args.model} minADE{c} / minFDE{c} {hs} " for c in k if args.model == "scene")
+              + "| fold s |")
     header = ("| held-out scene | train windows | N 1 s | N 3 s | ped 1 s ADE / FDE | ped 3 s ADE / FDE "
               "| CV 1 s ADE / FDE | CV 3 s ADE / FDE | fold s |")
 
     def report(fold: FoldResult) -> None:
-        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(cells(fold)) + f" | {fold.seconds:.0f} |",
-              flush=True)
+        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(cells(fold, args.model))
+              + f" | {fold.seconds:.0f} |", flush=True)
 
     print(header)
     print("|---" * (header.count("|") - 1) + "|")
-    folds = leave_one_scene_out(scenes, lambda: PedestrianModel(config), report=report)
+    folds = leave_one_scene_out(scenes, make, protocol, report=report)
     print("\nwindows at annotated instants only (no interpolated future in the current state):")
     print(header.replace(" fold s |", ""))
     print("|---" * (header.count("|") - 2) + "|")
     for fold in folds:
-        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(cells(fold, "annotated")) + " |")
+        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(cells(fold, args.model, "annotated")) + " |")
     for which in ("metrics", "annotated"):
         print(f"\nmean over scenes ({which}): " + ", ".join(
-            f"{name} {h:.0f} s ADE {sum(getattr(f, which)[name][i].ade_m for f in folds) / len(folds):.3f}"
-            for name in (PedestrianModel.name, BASELINE) for i, h in enumerate(ProtocolConfig().horizons_s)))
+            f"{name} {h:g} s ADE {sum(getattr(f, which)[name][i].ade_m for f in folds) / len(folds):.3f}"
+            for name in (args.model, BASELINE) for i, h in enumerate(protocol.horizons_s)))
+        for c in k:
+            print(f"  {args.model} minADE{c}: " + ", ".join(
+                f"{h:g} s {_mean_best(folds, which, args.model, i, c):.3f}" for i, h in enumerate(protocol.horizons_s)))
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
     if args.json is not None:
         args.json.write_text(json.dumps([{"scene": f.scene, "seconds": f.seconds, "fit": f.fit,

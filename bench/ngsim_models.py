@@ -13,6 +13,7 @@ so no vehicle of the evaluation appears in training. Figures go to docs/benchmar
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import tempfile
 from pathlib import Path
@@ -100,9 +101,13 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/ngsim")
     parser.add_argument("--out", type=Path, help="write the report(s) as JSON here")
     parser.add_argument("--held-out-scene", default="biwi_eth", help="ETH/UCY: the scene evaluated on")
+    parser.add_argument("--keep", type=Path, help="run in this directory and keep it (the service's home, bundles "
+                                                  "and sample predictions) instead of a temporary one")
     args = parser.parse_args()
     body = {"config": json.loads(args.config), "models": args.models.split(",") if args.models else None}
-    with tempfile.TemporaryDirectory() as tmp_name:
+    if args.keep:
+        args.keep.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() if args.keep is None else contextlib.nullcontext(str(args.keep)) as tmp_name:
         tmp = Path(tmp_name)
         with embedded_service(tmp) as c:
             print(f"machine: {describe()}", flush=True)

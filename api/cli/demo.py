@@ -33,6 +33,7 @@ DEMO_MODEL_CONFIG = {
     "junction_exit": {"epochs": 6},
     "lane_sequence": {"epochs": 4, "max_train_samples": 4000},
     "pedestrian": {"epochs": 4, "max_train_samples": 3000},
+    "scene": {"epochs": 6, "max_train_samples": 6000},
 }
 DEMO_GEOFENCE = [[-122.0899, 37.3816], [-122.0779, 37.3816], [-122.0779, 37.3906], [-122.0899, 37.3906]]
 

@@ -76,9 +76,11 @@ class HorizonMetrics:
 def horizon_metrics(
     pred: np.ndarray, truth: np.ndarray, valid: np.ndarray, horizon_s: float, step_s: float,
     modes: np.ndarray | None = None, probabilities: np.ndarray | None = None,
+    mode_counts: tuple[int, ...] = MODE_COUNTS,
 ) -> HorizonMetrics:
     """`pred` (N, T, 2) is the most probable trajectory; `modes` (N, K, T, 2) most probable first and
-    `probabilities` (N, K) where the model is multi-modal."""
+    `probabilities` (N, K) where the model is multi-modal; the multi-modal figures for each k of
+    `mode_counts`."""
     steps = int(round(horizon_s / step_s))
     if truth.shape[1] < steps or pred.shape[1] < steps:
         return HorizonMetrics(horizon_s, 0, None, None)
@@ -89,7 +91,7 @@ def horizon_metrics(
     if modes is None:
         modes, probabilities = pred[:, None], np.ones((len(pred), 1))
     mode_err = np.linalg.norm(modes[full, :, :steps] - truth[full, None, :steps], axis=-1)  # (n, K, steps)
-    multimodal = {k: _best_of(mode_err[:, :k], probabilities[full, :k]) for k in MODE_COUNTS}
+    multimodal = {k: _best_of(mode_err[:, :k], probabilities[full, :k]) for k in mode_counts}
     return HorizonMetrics(horizon_s, int(full.sum()), float(err.mean()), float(err[:, -1].mean()),
                           int(modes.shape[1]), multimodal)
 

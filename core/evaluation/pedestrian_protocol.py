@@ -28,7 +28,7 @@ from core.features.pedestrian import PedestrianNeighbourhoodConfig, extract_pede
 from core.features.table import FeatureTable
 from core.logs.reader import read_log
 from core.logs.tracks import tracks_from_log
-from core.models.base import PredictionModel, TrainingData
+from core.models.base import PredictionModel, TrainingData, TrajectoryPrediction
 from core.models.constant_velocity import ConstantVelocityModel
 
 BASELINE = "constant_velocity"
@@ -52,6 +52,9 @@ class ProtocolConfig:
     min_history_points: int = 2
     step_s: float = 0.1
     annotated_every_ns: int | None = 400_000_000  # None: the data has no annotation grid
+    # Score every n-th predicted point only, at n * step_s: 4 gives the literature's 0.4 s grid.
+    score_every_steps: int = 1
+    mode_counts: tuple[int, ...] = (1, 6)  # the k of minADE_k / minFDE_k (the literature reports k = 20)
 
 
 @dataclass(slots=True)
@@ -118,6 +121,8 @@ def leave_one_scene_out(scenes: Sequence[SceneTables], make_model: Callable[[], 
         raise ConfigError("leave-one-scene-out needs at least two scenes", scenes=len(scenes))
     train_rows = window_rows(cfg.train_every_steps, cfg.min_history_points)
     eval_rows = window_rows(cfg.eval_stride_steps, cfg.min_history_points)
+    every = cfg.score_every_steps
+    grid = slice(every - 1, None, every)
     folds = []
     for held in range(len(scenes)):
         t0 = time.perf_counter()
@@ -127,15 +132,21 @@ def leave_one_scene_out(scenes: Sequence[SceneTables], make_model: Callable[[], 
         fit = model.fit(train)
         test = test.take(np.flatnonzero(model.applies_to(test)))
         steps = int(round(max(cfg.horizons_s) / cfg.step_s))
-        preds = {model.name: model.predict_data(test, steps).points,
-                 BASELINE: ConstantVelocityModel().predict_data(test, steps).points}
+        preds = {model.name: model.predict_data(test, steps),
+                 BASELINE: ConstantVelocityModel().predict_data(test, steps)}
         on_grid = np.ones(len(test), bool) if cfg.annotated_every_ns is None else \
             test.keys["timestamp_ns"] % cfg.annotated_every_ns == 0
 
-        def score(rows: np.ndarray, preds: dict[str, np.ndarray] = preds,
+        def score(rows: np.ndarray, preds: dict[str, TrajectoryPrediction] = preds,
                   test: TrainingData = test) -> dict[str, list[HorizonMetrics]]:
-            return {name: [horizon_metrics(p[rows], test.future_xy[rows], test.future_valid[rows], h, cfg.step_s)
-                           for h in cfg.horizons_s] for name, p in preds.items()}
+            out = {}
+            for name, p in preds.items():
+                modes = None if p.modes is None else p.modes[rows][:, :, grid]
+                probs = None if p.probabilities is None else p.probabilities[rows]
+                out[name] = [horizon_metrics(p.points[rows][:, grid], test.future_xy[rows][:, grid],
+                                             test.future_valid[rows][:, grid], h, cfg.step_s * every, modes, probs,
+                                             cfg.mode_counts) for h in cfg.horizons_s]
+            return out
 
         fold = FoldResult(scenes[held].scene, len(train), len(test), time.perf_counter() - t0,
                           score(np.ones(len(test), bool)), score(on_grid), fit)

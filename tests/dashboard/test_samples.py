@@ -127,3 +127,23 @@ def test_without_a_map_the_samples_keep_the_frame_and_say_what_is_missing(scene)
         assert s["raster_png"] is None and s["generated"] is None
         u, _ = world_to_raster_points(np.asarray(s["world_to_raster"]), s["history_xy"][-1])
         assert abs(u - view.output_px / 2) < 0.01
+
+
+def test_a_multi_modal_models_modes_are_recorded_and_drawn(scene):
+    from api.dashboard.sample_plots import sample_png
+    from core.models.registry import model_class
+
+    data, rasters, geom, logs, _ = scene
+    data.lane_graph = demo_map()
+    scene_model = model_class("scene").from_overrides({"hidden": 16, "heads": 2, "layers": 1})
+    doc = sample_document(CFG, {"scene": scene_model}, data, rasters, RASTER, geom, APOLLO_DEFAULT, logs)
+    steps = int(round(max(CFG.evaluation.horizons_s) / CFG.annotate.step_s))
+    for s in doc["samples"]:
+        pred = s["predictions"]["scene"]
+        probs = pred["probabilities"]
+        assert len(pred["modes"]) == 6 == len(probs) and probs == sorted(probs, reverse=True)
+        assert abs(sum(probs) - 1.0) < 1e-3 and len(pred["modes"][0]) == steps
+        assert np.allclose(pred["modes"][0], pred["xy"])  # the line drawn is the most probable mode
+        png = sample_png(s, doc["step_s"], doc["view"]["output_px"], ["scene"])
+        image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+        assert image.shape[2] == 3 and image.shape[0] > 100
