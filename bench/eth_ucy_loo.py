@@ -51,14 +51,14 @@ LITERATURE = {"history_steps": 32, "horizon_s": 4.8, "score_every_steps": 4, "mo
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared/data/eth-ucy"
 
 
-def cells(fold: FoldResult, model: str, which: str = "metrics") -> list[str]:
+def cells(fold: FoldResult, model: str, which: str = "metrics", ks: tuple[int, ...] = ()) -> list[str]:
     out = []
     for name in (model, BASELINE):
         for m in getattr(fold, which)[name]:
             out.append("—" if m.ade_m is None else f"{m.ade_m:.3f} / {m.fde_m:.3f}")
     counts = [str(m.count) for m in getattr(fold, which)[BASELINE]]
-    best = [f"{m.multimodal[k]['min_ade_m']:.3f} / {m.multimodal[k]['min_fde_m']:.3f}"
-            for m in getattr(fold, which)[model] for k in sorted(m.multimodal) if k > 1 and m.count]
+    best = [f"{m.multimodal[k]['min_ade_m']:.3f} / {m.multimodal[k]['min_fde_m']:.3f}" if m.count else "—"
+            for k in ks for m in getattr(fold, which)[model]]
     return counts + out + best
 
 
@@ -111,16 +111,17 @@ def main() -> None:
         scenes = [scene_tables(s.log_path, history=history, annotate=labels) for s in imported]
     print(f"import + features: {time.perf_counter() - t0:.1f} s, "
           f"{sum(s.n_samples for s in imported)} samples in {len(imported)} scenes")
-    hs = " | ".join(f"{h:g} s" for h in protocol.horizons_s)
-    k = [c for c in protocol.mode_counts if c > 1]
-    header = (f"| held-out scene | train windows | N {hs} | {args.model} {hs} ADE / FDE | CV {hs} ADE / FDE "
-              + "".join(f"| {args.model} minADE{c} / minFDE{c} {hs} " for c in k if args.model == "scene")
+    k = [c for c in protocol.mode_counts if c > 1] if args.model == "scene" else []
+
+    def columns(what: str) -> str:
+        return "".join(f"| {what} {h:g} s " for h in protocol.horizons_s)
+
+    header = ("| held-out scene | train windows " + columns("N") + columns(f"{args.model} ADE / FDE")
+              + columns("CV ADE / FDE") + "".join(columns(f"{args.model} minADE{c} / minFDE{c}") for c in k)
               + "| fold s |")
-    header = ("| held-out scene | train windows | N 1 s | N 3 s | ped 1 s ADE / FDE | ped 3 s ADE / FDE "
-              "| CV 1 s ADE / FDE | CV 3 s ADE / FDE | fold s |")
 
     def report(fold: FoldResult) -> None:
-        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(cells(fold, args.model))
+        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(cells(fold, args.model, ks=tuple(k)))
               + f" | {fold.seconds:.0f} |", flush=True)
 
     print(header)
@@ -130,7 +131,8 @@ def main() -> None:
     print(header.replace(" fold s |", ""))
     print("|---" * (header.count("|") - 2) + "|")
     for fold in folds:
-        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(cells(fold, args.model, "annotated")) + " |")
+        row = cells(fold, args.model, "annotated", tuple(k))
+        print(f"| {fold.scene} | {fold.fit['samples']} | " + " | ".join(row) + " |")
     for which in ("metrics", "annotated"):
         print(f"\nmean over scenes ({which}): " + ", ".join(
             f"{name} {h:g} s ADE {sum(getattr(f, which)[name][i].ade_m for f in folds) / len(folds):.3f}"

@@ -5,8 +5,9 @@
 
 The bundle holds every model a default job trains, at its default size, with random weights (latency
 does not depend on how well a model learned): semantic map + LSTM + uncertainty (MobileNetV2, 224 px),
-LSTM, pedestrian, exit and lane-sequence models, Kalman filter, constant velocity, and generation with
-Apollo's cost weights, all on the demo map with its static layer. The dispatch is the default one.
+the scene model, LSTM, pedestrian, exit and lane-sequence models, Kalman filter, constant velocity, and
+generation with Apollo's cost weights, all on the demo map with its static layer. The dispatch is the
+default one (the scene model first for vehicles; a bundle without a report keeps the listed order).
 
 The frame of the issue: 50 obstacles, 6 caution vehicles, 34 normal vehicles and 10 pedestrians. The
 ego drives east on W_in_0 with a plan through the junction; 8 vehicles ahead of it on its lane (the 6
@@ -118,7 +119,7 @@ def main() -> None:
           f"dispatch {models}")
     print("per frame: " + ", ".join(f"{r} {c / n:g}" for r, c in sorted(roles.items())))
     print(f"{n} frames of 50 obstacles, to 8 s: p50 {np.percentile(ms, 50):.1f} ms, "
-          f"p99 {np.percentile(ms, 99):.1f} ms, max {ms.max():.1f} ms (target p99 <= 100 ms)")
+          f"p99 {np.percentile(ms, 99):.1f} ms, max {ms.max():.1f} ms (targets: p50 <= 20 ms, p99 <= 50 ms)")
     if os.environ.get("FLEETCAST_BENCH_FRAMES"):
         order = np.argsort(ms)[::-1][:8]
         print("slowest:", [(int(i // 10), int(i % 10), round(float(ms[i]), 1)) for i in order])

@@ -147,13 +147,20 @@ class Predictor:
         self.dispatch = self.dispatch_config.resolve(set(self.runners))
         self.label_config = _section(manifest, "labels", LabelConfig)
         self.history_config = buffers.history
-        # Every model's inputs, not only the dispatched ones': replay measures each model on every window.
-        runners = self.runners.values()
-        self.pedestrian_config = _section(manifest, "pedestrian", PedestrianNeighbourhoodConfig) if any(
+        self._pool: ThreadPoolExecutor | None = None
+        # A vehicle builds the inputs of the models it dispatches only; replay, which measures every
+        # model on every window, asks for all of them (inputs_for_every_model).
+        self._inputs_for({self.runners[name] for name in set(self.dispatch.values())})
+
+    def inputs_for_every_model(self) -> None:
+        """From the next frame on, build every runner's inputs, not only the dispatched ones'."""
+        self._inputs_for(set(self.runners.values()))
+
+    def _inputs_for(self, runners: set) -> None:
+        self.pedestrian_config = _section(self.manifest, "pedestrian", PedestrianNeighbourhoodConfig) if any(
             "neighbours" in getattr(r, "inputs", ()) for r in runners) else None
         self.needs_agents = any(getattr(r, "raster_px", None) for r in runners)
         self.scene_config = next((r.config for r in runners if isinstance(r, OnnxScene)), None)
-        self._pool: ThreadPoolExecutor | None = None
 
     def _background(self) -> ThreadPoolExecutor:
         if self._pool is None:

@@ -32,6 +32,7 @@ class Replay:
 def replay(predictor: Predictor, log: DriveLog, evaluation: EvaluationConfig | None = None,
            annotate: AnnotateConfig | None = None) -> Replay:
     evaluation, annotate = evaluation or EvaluationConfig(), annotate or AnnotateConfig()
+    predictor.inputs_for_every_model()
     frames, observed = [], []
     localization = Localization(log)
     for frame in log.frames:

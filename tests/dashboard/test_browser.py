@@ -81,7 +81,9 @@ def test_log_in_follow_a_job_to_success_and_read_its_report(chromium, tmp_path):
         assert ["horizon-plot", 864] in sizes, sizes  # decoded, at the SVG's own width: 9 in = 648 pt
         samples = page.eval_on_selector_all("figure.sample img", "els => els.map(e => e.naturalWidth)")
         assert samples and all(w == 400 for w in samples)
-        assert page.locator("caption", has_text="Table II").count() == 1
+        # Table II by behaviour, and its multi-modal companion (Argoverse 2's figures per behaviour).
+        assert page.locator("caption", has_text="Table II — per behaviour").count() == 1
+        assert page.locator("caption", has_text="Table II, multi-modal").count() == 1
         assert page.locator("table.behaviour tbody tr").count() >= 2
         report_png = tmp_path / "dashboard-report.png"
         page.screenshot(path=str(report_png), full_page=True)

@@ -14,7 +14,7 @@ from torch import nn
 
 from core.errors import ConfigError
 from core.models.base import PredictionModel
-from core.models.neural.training import Checkpointer, Progress, TrainingConfig
+from core.models.neural.training import BatchedDataset, Checkpointer, Progress, TrainingConfig, fit, training_fields
 
 # Config fields that do not change the network's shape (a warm start may differ in them): training's,
 # and the losses'.
@@ -42,6 +42,19 @@ class TorchModel(PredictionModel):
         """Call at the start of fit: forgets exported artifacts and hands over a pending warm start."""
         self._files = None
         return self.params.pop("_warm_state", None)
+
+    def fit_network(self, dataset: BatchedDataset, groups: Any) -> dict[str, Any]:
+        """Train a freshly built network (a second fit starts afresh too), or the pending warm start, on
+        `dataset` through the one loop, with the model's `loss`; record the fit and the ONNX signature
+        (the model's `signature()`) in params."""
+        initial = self.new_weights()
+        self.net = self.build_net()
+        result = fit(self.net, dataset, groups, self.loss, training_fields(self.config), self.progress,
+                     initial_state=initial, checkpoint=self.checkpoint)
+        self.params["fit"] = result.report()
+        self.params["warm_started"] = initial is not None
+        self.params["signature"] = self.signature()
+        return self.params["fit"]
 
     def artifacts(self) -> dict[str, bytes]:
         if self._files is None:

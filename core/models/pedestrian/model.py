@@ -36,8 +36,6 @@ from core.models.neural import onnx_export
 from core.models.neural.torch_model import TorchModel
 from core.models.neural.training import (
     BatchedDataset,
-    fit,
-    training_fields,
 )
 from core.models.pedestrian.config import PEDESTRIAN_LOSSES, PedestrianConfig
 from core.models.pedestrian.inputs import NEIGHBOUR_CHANNELS, neighbour_inputs
@@ -154,14 +152,7 @@ class PedestrianModel(TorchModel):
         self.params["history_steps"] = int(sub.features["history"]["history_valid"].shape[1])
         self.params["neighbours"], self.params["neighbour_history_steps"] = \
             (int(n) for n in sub.features["pedestrian"]["neighbour_valid"].shape[1:])
-        initial = self.new_weights()
-        self.net = self.build_net()  # a second fit starts afresh too, not from the first one's weights
-        result = fit(self.net, PedestrianDataset(sub, self.config.steps), sub.groups(), self.loss,
-                     training_fields(self.config), self.progress, initial_state=initial, checkpoint=self.checkpoint)
-        self.params["fit"] = result.report()
-        self.params["warm_started"] = initial is not None
-        self.params["signature"] = self.signature()
-        return self.params["fit"]
+        return self.fit_network(PedestrianDataset(sub, self.config.steps), sub.groups())
 
     @torch.no_grad()
     def predict_obstacle_frame(self, history: np.ndarray, neighbours: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from core.models.base import OutputKind, TrainingData, TrajectoryPrediction
 from core.models.inputs import HISTORY_CHANNELS, to_obstacle_points
 from core.models.neural import onnx_export
 from core.models.neural.torch_model import TorchModel
-from core.models.neural.training import BatchedDataset, fit, training_fields
+from core.models.neural.training import BatchedDataset
 from core.models.scene.config import SceneConfig
 from core.models.scene.inputs import (
     AGENT_CHANNELS,
@@ -108,14 +108,7 @@ class SceneModel(TorchModel):
         rows = rows_of(sub, polylines_for(sub.lane_graph, self.config), self.config)
         t = min(self.config.steps, sub.future_xy.shape[1])
         target = to_obstacle_points(sub.future_xy[:, :t], rows.origin, rows.heading).astype(np.float32)
-        initial = self.new_weights()
-        self.net = self.build_net()
-        result = fit(self.net, SceneDataset(rows, target, sub.future_valid[:, :t].copy()), sub.groups(), self.loss,
-                     training_fields(self.config), self.progress, initial_state=initial, checkpoint=self.checkpoint)
-        self.params["fit"] = result.report()
-        self.params["warm_started"] = initial is not None
-        self.params["signature"] = self.signature()
-        return self.params["fit"]
+        return self.fit_network(SceneDataset(rows, target, sub.future_valid[:, :t].copy()), sub.groups())
 
     @torch.no_grad()
     def predict_feeds(self, feeds: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

@@ -59,6 +59,7 @@ def test_each_obstacle_gets_its_roles_model_and_the_offline_models_output(setup)
     path, models, log = setup
     hist, ped, priority, rasters = _offline(log)
     predictor = Predictor.from_bundle(path)
+    predictor.inputs_for_every_model()  # the models compared below beside the dispatched ones
     localization = Localization(log)
     roles_seen: dict[str, set] = {}
     checked = 0
@@ -114,6 +115,21 @@ def test_each_obstacle_gets_its_roles_model_and_the_offline_models_output(setup)
                           "vehicle_ignore": {"constant_velocity"}, "pedestrian": {"pedestrian"}}
 
 
+def test_a_vehicle_builds_the_inputs_of_its_dispatched_models_only(setup, tmp_path):
+    _, models, log = setup
+    path = write_onboard_bundle(tmp_path / "b.tar", models, onboard={
+        "vehicle_caution": ["lstm"], "vehicle_normal": ["lstm"], "vehicle_ignore": ["kalman"],
+        "pedestrian": ["constant_velocity"], "other": ["kalman"]})
+    predictor = Predictor.from_bundle(path)
+    frames = iter(log.frames)
+    rows = predictor.observe(next(frames))
+    # No raster, neighbourhood or scene inputs for models that serve no role.
+    assert rows.agents is None and rows.pedestrian is None and rows.scene_rows is None
+    predictor.inputs_for_every_model()
+    rows = predictor.observe(next(frames))
+    assert rows.agents is not None and rows.pedestrian is not None and rows.scene_rows is not None
+
+
 def test_the_bundles_dispatch_decides(setup, tmp_path):
     _, models, log = setup
     path = write_onboard_bundle(tmp_path / "b.tar", models, generation=False,
@@ -159,7 +175,7 @@ def test_the_full_runtime_imports_no_torch(setup):
     code = "\n".join([
         "import sys", "from core.onboard.predictor import Predictor", "from core.onboard.replay import Localization",
         "from core.sim import simulate",
-        f"p = Predictor.from_bundle({json.dumps(str(path))})",
+        f"p = Predictor.from_bundle({json.dumps(str(path))})", "p.inputs_for_every_model()",
         "log = simulate(9, duration_s=10.0, n_vehicles=14, n_pedestrians=4)", "loc = Localization(log)",
         "models = set()",
         "for f in log.frames:",
