@@ -33,10 +33,16 @@ def table_one(metrics: dict[str, Any], subset: str, title: str) -> Table:
     return title, header, rows
 
 
-def grouped_table(metrics: dict[str, Any], key: str, title: str, horizon: float = 3.0) -> Table | None:
+def _groups(metrics: dict[str, Any], key: str) -> list[str]:
+    """The groups (behaviours, types) any trajectory model reports under `key`, in first-seen order."""
     groups: list[str] = []
     for name in _trajectory_models(metrics):
         groups += [g for g in metrics[name].get(key, {}) if g not in groups]
+    return groups
+
+
+def grouped_table(metrics: dict[str, Any], key: str, title: str, horizon: float = 3.0) -> Table | None:
+    groups = _groups(metrics, key)
     if not groups:
         return None
     header = ["model"] + [f"{g} ADE/FDE (N)" for g in groups]
@@ -67,9 +73,7 @@ def multimodal_table(metrics: dict[str, Any], subset: str, title: str, horizon: 
 
 
 def grouped_multimodal_table(metrics: dict[str, Any], key: str, title: str, horizon: float = 3.0) -> Table | None:
-    groups: list[str] = []
-    for name in _trajectory_models(metrics):
-        groups += [g for g in metrics[name].get(key, {}) if g not in groups]
+    groups = _groups(metrics, key)
     if not groups:
         return None
     rows = []

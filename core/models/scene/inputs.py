@@ -23,7 +23,7 @@ import numpy as np
 from core.logs.contract import TYPE_CODES
 from core.maps.geometry import cumulative_arclength, drop_repeated_points
 from core.maps.model import LaneGraph
-from core.models.inputs import POSITION_SCALE_M, SPEED_SCALE_MPS
+from core.models.inputs import POSITION_SCALE_M, SPEED_SCALE_MPS, current_pose, history_inputs
 
 _TYPE_NAMES = [name for name, _ in sorted(TYPE_CODES.items(), key=lambda kv: kv[1])]
 AGENT_CHANNELS = ("rel_x", "rel_y", "cos_rel_heading", "sin_rel_heading", "speed", "valid",
@@ -262,8 +262,6 @@ def scene_rows(history: dict[str, np.ndarray], targets: np.ndarray, frame: np.nd
     """Select the context of rows `targets` of a `history` table whose rows belong to frames `frame`
     (training: every sample of a log, by timestamp; onboard: one frame). Only the rows some target
     picks are kept for the agent channels."""
-    from core.models.inputs import current_pose, history_inputs
-
     target_cols = {k: v[targets] for k, v in history.items()}
     origin, heading = current_pose(target_cols)
     picked = select_agents(history["history_xy"][:, -1], frame, targets, n_agents, agent_radius_m)
