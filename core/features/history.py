@@ -10,8 +10,9 @@ import numpy as np
 
 from core.checks import number
 from core.features.annotate import type_code
-from core.features.sampling import sample_track
+from core.features.sampling import sample_tracks
 from core.features.table import FeatureTable, per_track_table
+from core.logs.tracks import concat_field
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,44 +44,72 @@ def extract_history(
 def current_history(road_test_id: str, tracks: Mapping[str, object], config: HistoryConfig = HistoryConfig()
                     ) -> FeatureTable:
     """The same columns for each track's last sample only: what the onboard runtime needs every frame,
-    without recomputing the rows of every buffered sample (the same function computes them)."""
-    ids, stamps, parts = [], [], []
-    for track_id, tr in sorted(tracks.items()):
-        t_s = (tr.timestamps_ns - tr.timestamps_ns[0]) / 1e9
-        parts.append(history_columns(tr, t_s, np.stack([tr.x, tr.y], axis=1), np.array([len(t_s) - 1]), config))
-        ids.append(track_id)
-        stamps.append(int(tr.timestamps_ns[-1]))
-    if not parts:
+    without recomputing the rows of every buffered sample. All tracks go through the one function in one
+    pass (a frame's 50 obstacles are one set of array operations)."""
+    ordered = [tr for _, tr in sorted(tracks.items())]
+    if not ordered:
         return FeatureTable(road_test_id, np.zeros((0,), str), np.zeros((0,), np.int64), _empty(config))
-    cols = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
-    return FeatureTable(road_test_id, np.array(ids), np.array(stamps, dtype=np.int64), cols)
+    t_s = [(tr.timestamps_ns - tr.timestamps_ns[0]) / 1e9 for tr in ordered]
+    stacked = _Stacked.of(ordered, t_s, [np.stack([tr.x, tr.y], axis=1) for tr in ordered])
+    cols = _columns(stacked, stacked.offsets[1:] - 1, np.arange(len(ordered)), config)
+    return FeatureTable(road_test_id, np.array(sorted(tracks)),
+                        np.array([int(tr.timestamps_ns[-1]) for tr in ordered], dtype=np.int64), cols)
 
 
 def history_columns(track, t_s: np.ndarray, xy: np.ndarray, rows: np.ndarray,  # noqa: ANN001 - a Track
                     config: HistoryConfig) -> dict[str, np.ndarray]:
     """The history columns of the track's samples `rows` (indices into its samples)."""
+    stacked = _Stacked.of([track], [t_s], [xy])
+    return _columns(stacked, np.asarray(rows, np.int64), np.zeros(len(rows), np.int64), config)
+
+
+@dataclass(frozen=True, slots=True)
+class _Stacked:
+    """Tracks' samples end to end: track k is rows offsets[k]:offsets[k + 1]."""
+
+    offsets: np.ndarray  # (T + 1,)
+    t_s: np.ndarray  # (N,) each track's time since its first sample
+    xy: np.ndarray  # (N, 2)
+    heading: np.ndarray  # (N,)
+    velocity: np.ndarray  # (N, 2)
+    size: np.ndarray  # (N, 2) length, width
+    type: np.ndarray  # (N,) int8
+
+    @classmethod
+    def of(cls, tracks: list, t_s: list[np.ndarray], xy: list[np.ndarray]) -> _Stacked:
+        counts = [len(t) for t in t_s]
+
+        def cat(name: str) -> np.ndarray:
+            return concat_field(tracks, name)
+
+        return cls(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), np.concatenate(t_s),
+                   np.concatenate(xy).astype(np.float64), cat("heading"), np.stack([cat("vx"), cat("vy")], axis=1),
+                   np.stack([cat("length"), cat("width")], axis=1),
+                   np.repeat(np.array([type_code(tr) for tr in tracks], np.int8), counts))
+
+
+def _columns(s: _Stacked, rows: np.ndarray, row_track: np.ndarray, config: HistoryConfig) -> dict[str, np.ndarray]:
+    """The history columns of stacked samples `rows` (global indices), each of track `row_track`."""
     offsets = -np.arange(config.history_steps - 1, -1, -1) * config.step_s
-    n = len(rows)
-    query = t_s[rows, None] + offsets[None, :]
-    heading_all = np.asarray(track.heading, dtype=np.float64)
+    query = s.t_s[rows, None] + offsets[None, :]
     # Headings are resampled as unit vectors so that interpolation never crosses the ±π seam. Position,
     # heading and velocity in one call: the same numbers as three.
-    columns = np.column_stack([xy, np.cos(heading_all), np.sin(heading_all), track.vx, track.vy])
-    sampled, valid = sample_track(t_s, columns, query, config.max_gap_s)
+    columns = np.column_stack([s.xy, np.cos(s.heading), np.sin(s.heading), s.velocity])
+    sampled, valid = sample_tracks(s.t_s, columns, s.offsets, query, row_track, config.max_gap_s)
     history, unit, vel = sampled[..., 0:2], sampled[..., 2:4], sampled[..., 4:6]
-    heading = heading_all[rows]
-    rel_xy, rel_heading = to_obstacle_frame(history, np.arctan2(unit[..., 1], unit[..., 0]), xy[rows], heading, valid)
+    heading = s.heading[rows]
+    rel_xy, rel_heading = to_obstacle_frame(history, np.arctan2(unit[..., 1], unit[..., 0]), s.xy[rows], heading,
+                                            valid)
     return {
         "history_xy": history,
         "history_valid": valid,
         "history_rel_xy": rel_xy,
         "history_rel_heading": rel_heading,
         "history_speed": np.where(valid, np.linalg.norm(vel, axis=-1), 0.0),
-        "velocity": np.stack([np.asarray(track.vx)[rows], np.asarray(track.vy)[rows]], axis=1).astype(np.float64),
+        "velocity": s.velocity[rows],
         "heading": heading,
-        "size": np.stack([np.broadcast_to(track.length, (len(t_s),))[rows],
-                          np.broadcast_to(track.width, (len(t_s),))[rows]], axis=1).astype(np.float64),
-        "type": np.full(n, type_code(track), dtype=np.int8),
+        "size": s.size[rows],
+        "type": s.type[rows],
     }
 
 

@@ -18,9 +18,10 @@ import numpy as np
 
 from core.checks import number
 from core.features.annotate import type_code
-from core.features.sampling import sample_track
+from core.features.sampling import sample_tracks
 from core.features.table import FeatureTable, per_track_table
 from core.logs.contract import TYPE_CODES
+from core.logs.tracks import concat_field
 
 NO_NEIGHBOUR = -1  # neighbour_type where a slot holds nobody
 
@@ -107,29 +108,21 @@ class _Samples:
     def of(cls, tracks: list[Any], config: PedestrianNeighbourhoodConfig, last_only: bool = False) -> _Samples:
         """Every sample of every track, or with `last_only` each track's last sample."""
         offsets = -np.arange(config.history_steps - 1, -1, -1) * config.step_s
-        rows = (lambda n: slice(n - 1, n)) if last_only else (lambda n: slice(0, n))
-        histories, valid = [], []
-        for track in tracks:
-            t_s = (track.timestamps_ns - track.timestamps_ns[0]) / 1e9
-            xy = np.stack([track.x, track.y], axis=1).astype(np.float64)
-            at = t_s[rows(len(t_s))]
-            past, ok = sample_track(t_s, xy, at[:, None] + offsets[None, :], config.max_gap_s)
-            histories.append(past)
-            valid.append(ok)
+        counts = np.array([len(track.timestamps_ns) for track in tracks], np.int64)
+        bounds = np.concatenate([[0], np.cumsum(counts)])
+        at = bounds[1:] - 1 if last_only else np.arange(bounds[-1])  # the output rows, as stacked samples
+        t_s = np.concatenate([(track.timestamps_ns - track.timestamps_ns[0]) / 1e9 for track in tracks])
+        xy = np.concatenate([np.stack([track.x, track.y], axis=1).astype(np.float64) for track in tracks])
+        # Every track's histories in one pass of the one resampler (core.features.sampling).
+        track_of = np.repeat(np.arange(len(tracks)), counts)[at]
+        history, valid = sample_tracks(t_s, xy, bounds, t_s[at][:, None] + offsets[None, :], track_of,
+                                       config.max_gap_s)
 
-        def cat(values: Any, t: Any, dtype: type) -> np.ndarray:
-            return np.broadcast_to(np.asarray(values, dtype), (len(t.timestamps_ns),) + np.shape(values)[1:])[
-                rows(len(t.timestamps_ns))]
+        def cat(name: str, dtype: type) -> np.ndarray:
+            return concat_field(tracks, name, dtype)[at]
 
-        return cls(
-            np.concatenate([cat(t.timestamps_ns, t, np.int64) for t in tracks]),
-            np.concatenate([cat(np.stack([t.x, t.y], axis=1), t, np.float64) for t in tracks]),
-            np.concatenate([cat(t.heading, t, np.float64) for t in tracks]),
-            np.concatenate([np.full(len(t.timestamps_ns), type_code(t), np.int8)[rows(len(t.timestamps_ns))]
-                            for t in tracks]),
-            np.concatenate(histories),
-            np.concatenate(valid),
-        )
+        types = np.array([type_code(t) for t in tracks], np.int8)[track_of]
+        return cls(cat("timestamps_ns", np.int64), xy[at], cat("heading", np.float64), types, history, valid)
 
 
 def _nearest(samples: _Samples, k: int) -> np.ndarray:

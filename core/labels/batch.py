@@ -1,7 +1,7 @@
 """Every obstacle sample of a log as flat arrays, in FeatureTable row order (tracks by id, then time).
 
 Label families work on the whole log at once instead of per sample: one map-matching query, one
-membership gather. Futures come from core.features.sampling.sample_track (the one resampler), and the
+membership gather. Futures come from core.features.sampling.sample_tracks (the one resampler), and the
 "sample at time t + d" of a track is found by a search on (track, time) keys, never across a track or a
 gap in it.
 """
@@ -15,10 +15,10 @@ import numpy as np
 
 from core.errors import ConfigError
 from core.features.annotate import type_code
-from core.features.sampling import sample_track
+from core.features.sampling import sample_tracks
 from core.labels.config import LabelConfig
 from core.logs.contract import ObstacleType
-from core.logs.tracks import Track
+from core.logs.tracks import Track, concat_field
 
 _RANK_SHIFT = 44  # 2^44 ns is about 4.9 hours: time within a track fits below the track's rank
 
@@ -90,31 +90,29 @@ def build_batch(tracks: Mapping[str, Track], config: LabelConfig, futures: bool 
     rank = np.repeat(np.arange(len(ids), dtype=np.int64), counts)
 
     def cat(name: str, dtype: type = np.float64) -> np.ndarray:
-        parts = [np.broadcast_to(np.asarray(getattr(t, name), dtype=dtype), (len(t),)) for t in ordered]
-        return np.concatenate(parts) if parts else np.zeros(0, dtype)
+        return concat_field(ordered, name, dtype)
 
     t_ns = cat("timestamps_ns", np.int64)
     h = config.horizon_steps
     n = len(t_ns)
-    fut_xy, fut_h, fut_valid = np.zeros((n, h + 1, 2)), np.zeros((n, h + 1)), np.zeros((n, h + 1), bool)
-    offsets_s = np.arange(h + 1) * config.step_s
-    segment = np.zeros(n, np.int64)
-    next_segment = 0
-    for k, tr in enumerate(ordered):
-        lo, hi = offsets[k], offsets[k + 1]
-        t_s = (tr.timestamps_ns - tr.timestamps_ns[0]) / 1e9
-        if futures:
-            query = t_s[:, None] + offsets_s[None, :]
-            # Headings resample as unit vectors: interpolating angles would jump at +-pi.
-            both, valid = sample_track(t_s, np.column_stack([tr.x, tr.y, np.cos(tr.heading), np.sin(tr.heading)]),
-                                       query, config.max_gap_s)
-            xy, uv = both[..., :2], both[..., 2:]
-            fut_xy[lo:hi], fut_valid[lo:hi] = xy, valid
-            fut_h[lo:hi] = np.arctan2(uv[..., 1], uv[..., 0])
-        gaps = np.concatenate([[False], np.diff(t_s) > config.max_gap_s + 1e-6])
-        segment[lo:hi] = next_segment + np.cumsum(gaps)
-        next_segment = int(segment[hi - 1]) + 1 if hi > lo else next_segment
     first_t = np.repeat(np.array([t.timestamps_ns[0] for t in ordered], dtype=np.int64), counts) if ids else t_ns
+    t_s = (t_ns - first_t) / 1e9  # each track's time since its first sample
+    heading = cat("heading")
+    if futures and n:
+        # Headings resample as unit vectors: interpolating angles would jump at +-pi. Every track in one
+        # pass of the one resampler.
+        query = t_s[:, None] + (np.arange(h + 1) * config.step_s)[None, :]
+        both, fut_valid = sample_tracks(t_s, np.column_stack([cat("x"), cat("y"), np.cos(heading), np.sin(heading)]),
+                                        offsets, query, rank, config.max_gap_s)
+        fut_xy, uv = both[..., :2], both[..., 2:]
+        fut_h = np.arctan2(uv[..., 1], uv[..., 0])
+    else:
+        fut_xy, fut_h, fut_valid = np.zeros((n, h + 1, 2)), np.zeros((n, h + 1)), np.zeros((n, h + 1), bool)
+    # A new segment starts at each track's first row and after each gap longer than max_gap_s.
+    starts = np.zeros(n, bool)
+    starts[offsets[:-1][counts > 0]] = True
+    gaps = np.r_[False, np.diff(t_s) > config.max_gap_s + 1e-6] if n else starts
+    segment = np.cumsum(starts | gaps) - 1
     since_start = t_ns - first_t
     if len(since_start) and since_start.max() >= 1 << _RANK_SHIFT:
         k = int(rank[np.argmax(since_start)])
@@ -129,7 +127,7 @@ def build_batch(tracks: Mapping[str, Track], config: LabelConfig, futures: bool 
         t_ns=t_ns,
         x=cat("x"),
         y=cat("y"),
-        heading=cat("heading"),
+        heading=heading,
         vx=cat("vx"),
         vy=cat("vy"),
         length=cat("length"),

@@ -129,3 +129,10 @@ def tracks_from_log(log: DriveLog) -> dict[str, Track]:
     for track_id, obstacle_type, ts, v in zip(ids, types, stamps_by_track, values_by_track, strict=True):
         tracks[track_id] = Track(track_id, obstacle_type, ts, *v)
     return tracks
+
+
+def concat_field(tracks: Sequence[Track], name: str, dtype: type = np.float64) -> np.ndarray:
+    """One field of many tracks end to end (a scalar field counts once per sample): the stacked form that
+    the batched transforms (core.labels.batch, core.features.history) read."""
+    parts = [v if np.ndim(v) else np.full(len(t.timestamps_ns), v) for t in tracks for v in (getattr(t, name),)]
+    return np.concatenate(parts).astype(dtype, copy=False) if parts else np.zeros(0, dtype)

@@ -31,14 +31,16 @@ class ExtensionConfig:
 
 
 def extend(points: np.ndarray, covariances: np.ndarray | None, step_s: float, steps: int, kinematics: np.ndarray,
-           config: ExtensionConfig = ExtensionConfig()) -> tuple[np.ndarray, np.ndarray]:
+           config: ExtensionConfig = ExtensionConfig(), with_covariances: bool = True
+           ) -> tuple[np.ndarray, np.ndarray | None]:
     """Points (N, T, 2) and covariances (N, T, 2, 2) or None → (N, steps, 2) and (N, steps, 2, 2).
     `kinematics` (N,) bool: True for CTRV (vehicles), False for constant velocity (pedestrians).
-    Rows whose points are NaN stay NaN."""
+    Rows whose points are NaN stay NaN. `with_covariances=False`: the points only (None for the
+    covariances), for callers that read none: the same points, at about half the cost."""
     n, t, _ = points.shape
-    cov = np.zeros((n, t, 2, 2)) if covariances is None else covariances
+    cov = np.zeros((n, t, 2, 2)) if covariances is None and with_covariances else covariances
     if steps <= t:
-        return points[:, :steps], cov[:, :steps]
+        return points[:, :steps], None if cov is None else cov[:, :steps]
     if t < 2:
         raise ValueError("a trajectory needs two points to be extended")
     extra = steps - t
@@ -66,6 +68,8 @@ def extend(points: np.ndarray, covariances: np.ndarray | None, step_s: float, st
     dy = np.where(small[:, None], speed[:, None] * tau[None] * np.sin(heading)[:, None],
                   speed[:, None] / safe[:, None] * (np.cos(heading)[:, None] - np.cos(ang)))
     tail = points[:, -1][:, None, :] + np.stack([dx, dy], axis=-1)
+    if not with_covariances:
+        return np.concatenate([points, tail], axis=1), None
     accel_var = config.accel_psd * tau**3 / 3.0  # (E,)
     lateral_var = np.where(np.asarray(kinematics, bool)[:, None],
                            (speed[:, None] * tau[None]) ** 2 * config.turn_rate_psd * tau[None] / 3.0, 0.0)

@@ -161,6 +161,8 @@ class Predictor:
             "neighbours" in getattr(r, "inputs", ()) for r in runners) else None
         self.needs_agents = any(getattr(r, "raster_px", None) for r in runners)
         self.scene_config = next((r.config for r in runners if isinstance(r, OnnxScene)), None)
+        # Lanes, candidate sequences and exits feed generation (and the intention models it asks) only.
+        self.full_scene = any(isinstance(r, Generation) for r in runners)
 
     def _background(self) -> ThreadPoolExecutor:
         if self._pool is None:
@@ -189,7 +191,7 @@ class Predictor:
             # The scene of a sample depends on that sample, the map and the ego only: each track's last
             # sample is all frame_scene needs.
             last = {t: _last_sample(tr) for t, tr in tracks.items()}
-            rows.scene = frame_scene(last, self.geom, self.label_config, ego, plan)
+            rows.scene = frame_scene(last, self.geom, self.label_config, ego, plan, self.full_scene)
         if self.pedestrian_config is not None:
             rows.pedestrian = current_pedestrian_neighbourhood(tracks, self.pedestrian_config)
         generation = self.runners.get("generation")

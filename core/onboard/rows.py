@@ -67,14 +67,16 @@ def stack_rows(frames: list[FrameRows]) -> FrameRows:
     scenes = [f.scene for f in frames if f.scene is not None]
     if not scenes:
         return FrameRows(history, None, pedestrian, agents, ego_plan, scene_rows)
-    # Candidate ids index each frame's own sequence list: shift them onto the concatenated one.
-    sequences, shifted = [], []
-    for sc in scenes:
-        ids = sc.labels["lane_sequence_candidates"]
-        shifted.append(np.where(ids >= 0, ids + len(sequences), -1))
-        sequences += sc.sequences
     labels = {k: np.concatenate([sc.labels[k] for sc in scenes]) for k in scenes[0].labels}
-    labels["lane_sequence_candidates"] = np.concatenate(shifted)
+    sequences: list = []
+    if "lane_sequence_candidates" in labels:  # a full scene (core.onboard.scene.frame_scene)
+        # Candidate ids index each frame's own sequence list: shift them onto the concatenated one.
+        shifted = []
+        for sc in scenes:
+            ids = sc.labels["lane_sequence_candidates"]
+            shifted.append(np.where(ids >= 0, ids + len(sequences), -1))
+            sequences += sc.sequences
+        labels["lane_sequence_candidates"] = np.concatenate(shifted)
     features = {sub: {k: np.concatenate([sc.features[sub][k] for sc in scenes]) for k in cols}
                 for sub, cols in scenes[0].features.items()}
     return FrameRows(history, FrameScene(features, labels, sequences), pedestrian, agents, ego_plan, scene_rows)

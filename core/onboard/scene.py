@@ -31,19 +31,24 @@ class FrameScene:
 
 
 def frame_scene(tracks: Mapping[str, Track], geom: LaneGeometry, config: LabelConfig,
-                ego: EgoPose | None = None, plan: PlannedTrajectory | None = None) -> FrameScene:
+                ego: EgoPose | None = None, plan: PlannedTrajectory | None = None, full: bool = True) -> FrameScene:
     """Rows in track-id order (as core.features.history.current_history), each at its track's last sample.
     Without an ego pose (or one further than pose_max_gap_s from the frame) every obstacle is NORMAL, as in
-    the annotation of a log without one."""
+    the annotation of a log without one.
+
+    With `full=False` only the priority: what dispatch reads. The lanes, candidate sequences and exits
+    are for generation and its intention models, and cost most of a frame's scene where nothing reads them."""
     batch = build_batch(tracks, config, futures=False)
     last = batch.offsets[1:] - 1
+    ego_log = DriveLog([], ego_poses=[ego] if ego is not None else [], plans=[plan] if plan is not None else [])
+    priority, _ = label_priority(batch, ego_log, geom, config)
+    if not full:
+        return FrameScene({}, {"priority": priority[last]}, [])
     a = assign_lanes(batch, geom, config)
     cands = build_candidates(geom, a, batch.speed, config)
     exits = label_exits(batch, geom, a, config)
     lane_f = lane_sequence_features(batch, geom, a, cands, config)
     exit_f = junction_exit_features(batch, geom, exits)
-    ego_log = DriveLog([], ego_poses=[ego] if ego is not None else [], plans=[plan] if plan is not None else [])
-    priority, _ = label_priority(batch, ego_log, geom, config)
     labels = {"lane_index": a.lane, "scenario": exits.scenario, "exit_slot_lanes": exits.slots,
               "lane_sequence_candidates": cands.ids, "priority": priority}
     return FrameScene({"lane_sequence": {k: v[last] for k, v in lane_f.items()},

@@ -173,7 +173,7 @@ class PedestrianModel(TorchModel):
                 neighbours, mask = neighbour_inputs({k: v[a:b] for k, v in ped.items()})
                 out[a:b] = self.predict_obstacle_frame(history[a:b], neighbours, mask)
             # The network predicts 3 s; beyond it constant velocity extends it, as onboard.
-            out, _ = extend(out, None, self.config.step_s, steps, np.zeros(len(rows), bool))
+            out, _ = extend(out, None, self.config.step_s, steps, np.zeros(len(rows), bool), with_covariances=False)
             origin, heading = current_pose({k: v[rows] for k, v in hist.items()})
             points[rows] = to_map_points(out, origin, heading)
         return TrajectoryPrediction(points, self.config.step_s)

@@ -119,19 +119,26 @@ def select_lanes(poly: MapPolylines | None, origin: np.ndarray, heading: np.ndar
     if poly is None or len(poly) == 0 or n == 0:
         return picked, own
     take = min(m, len(poly))
+    # Points first, (P, S): the nearest point of every piece is then a reduction over P whole arrays,
+    # and squared distances spare a square root per point (about half of the selection's time).
+    px, py = poly.points[..., 0].T, poly.points[..., 1].T
+    pieces = np.arange(len(poly))
+    cos_max = np.cos(OWN_LANE_MAX_HEADING)
     for a in range(0, n, _CHUNK):
         b = min(a + _CHUNK, n)
-        gap = poly.points[None] - origin[a:b, None, None, :]  # (c, S, P, 2)
-        dist = np.hypot(gap[..., 0], gap[..., 1])
-        nearest_point = dist.argmin(axis=2)  # (c, S)
-        d = np.take_along_axis(dist, nearest_point[..., None], axis=2)[..., 0]
+        dx = px[:, None, :] - origin[None, a:b, 0, None]  # (P, c, S)
+        dy = py[:, None, :] - origin[None, a:b, 1, None]
+        d2 = dx * dx
+        d2 += dy * dy
+        nearest_point = d2.argmin(axis=0)  # (c, S)
+        d = np.sqrt(d2.min(axis=0))
         order = np.argsort(d, axis=1, kind="stable")[:, :take]
         close = np.take_along_axis(d, order, axis=1) <= radius_m
         picked[a:b, :take] = np.where(close, order, NONE)
         # The lane the target is on: the nearest lane piece that is close and points its way.
-        tangent = np.take_along_axis(poly.directions[None], nearest_point[..., None, None], axis=2)[:, :, 0]
+        tangent = poly.directions[pieces[None], nearest_point]  # (c, S, 2)
         along = tangent[..., 0] * np.cos(heading[a:b, None]) + tangent[..., 1] * np.sin(heading[a:b, None])
-        ok = (poly.lane[None] >= 0) & (d <= OWN_LANE_MAX_M) & (along >= np.cos(OWN_LANE_MAX_HEADING))
+        ok = (poly.lane[None] >= 0) & (d <= OWN_LANE_MAX_M) & (along >= cos_max)
         best = np.where(ok, d, np.inf).argmin(axis=1)
         found = ok[np.arange(b - a), best]
         own[a:b] = np.where(found, poly.lane[best], NONE)

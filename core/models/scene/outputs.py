@@ -19,7 +19,8 @@ def to_prediction(modes: np.ndarray, probs: np.ndarray, origin: np.ndarray, head
     order = np.argsort(-probs, axis=1, kind="stable")
     modes = np.take_along_axis(modes, order[:, :, None, None], axis=1)
     probs = np.take_along_axis(probs, order, axis=1)
-    flat, _ = extend(modes.reshape(n * k, t, 2), None, step_s, steps, np.repeat(np.asarray(vehicle, bool), k))
+    flat, _ = extend(modes.reshape(n * k, t, 2), None, step_s, steps, np.repeat(np.asarray(vehicle, bool), k),
+                     with_covariances=False)
     steps_out = flat.shape[1]
     pts = to_map_points(flat.reshape(n, k * steps_out, 2), origin, heading).reshape(n, k, steps_out, 2)
     return TrajectoryPrediction(pts[:, 0], step_s, modes=pts, probabilities=probs)
