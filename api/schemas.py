@@ -82,6 +82,11 @@ class JobCreate(BaseModel):
     warm_start_bundle_id: str | None = Field(
         None, description="A bundle of another area: its learned models seed training here, and the report "
                           "evaluates it zero-shot on this area's held-out logs")
+    base_areas: list[str] | None = Field(
+        None, max_length=8,
+        description="Other areas (in the key's scope) whose valid logs join the training set, each read on "
+                    "its own area's map: a base bundle, which other areas warm-start from. Evaluation stays "
+                    "on this area's held-out logs")
     config: dict[str, Any] = Field(default_factory=dict, description="Overrides by section (see docs/api.md)")
 
 

@@ -37,7 +37,7 @@ from core.maps.io import load_map  # noqa: E402
 from core.models.inputs import to_obstacle_points  # noqa: E402
 from core.models.lstm.model import SemanticLSTMModel, TrajectoryDataset  # noqa: E402
 from core.models.neural.training import pick_device, to_device  # noqa: E402
-from core.models.scene.model import SceneDataset, SceneModel, polylines_for, rows_of  # noqa: E402
+from core.models.scene.model import SceneDataset, SceneModel, rows_of  # noqa: E402
 from core.pipeline.config import JobConfig  # noqa: E402
 from core.pipeline.steps import windows_for  # noqa: E402
 from core.raster import RasterConfig, render_static_layer  # noqa: E402
@@ -67,8 +67,7 @@ def build_dataset(logs: int, duration_s: float, px: int, tmp: Path) -> Trajector
 def build_scene_dataset(logs: int, duration_s: float, tmp: Path, model: SceneModel) -> SceneDataset:
     data, keep, graph, _ = _windows(logs, duration_s, tmp)
     sub = data.take(keep)
-    sub.lane_graph = graph
-    rows = rows_of(sub, polylines_for(graph, model.config), model.config)
+    rows = rows_of(sub.with_map(graph), model.config)
     target = to_obstacle_points(sub.future_xy[:, :30], rows.origin, rows.heading).astype(np.float32)
     return SceneDataset(rows, target, sub.future_valid[:, :30].copy())
 

@@ -53,11 +53,11 @@ def static_layer_blob(layer_key: str) -> str:
 
 # Models, evaluation
 def models_prefix(stage: str, cfg: JobConfig, train_logs: Sequence[tuple[str, Mapping[str, str]]],
-                  warm_start_bundle_id: str | None) -> str:
+                  warm_start_bundle_id: str | None, map_sha256s: Sequence[str | None] = ()) -> str:
     """Where the train or tune stage's models go: every model of the job, by config and training logs
-    (`train_logs`: (sha256, topics) per log, in the job's order)."""
+    (`train_logs`: (sha256, topics) per log, in the job's order) and the map each log is read on."""
     h = config_hash(stage, code_version, cfg.as_dict(), sorted(sha for sha, _ in train_logs),
-                    [dict(topics) for _, topics in train_logs], warm_start_bundle_id)
+                    [dict(topics) for _, topics in train_logs], warm_start_bundle_id, list(map_sha256s))
     return f"models/{stage}/{h}"
 
 

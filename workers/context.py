@@ -1,5 +1,6 @@
-"""What a stage body works with: the job's spec and config parsed once, its logs, the area's map, the
-stores, and where each artifact of the job lives (storage/artifact_keys.py)."""
+"""What a stage body works with: the job's spec and config parsed once, its logs, the area's map (and
+each base log's own area map), the stores, and where each artifact of the job lives
+(storage/artifact_keys.py)."""
 
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ class LogRef:
     blob_key: str
     road_test_id: str
     topics: dict[str, str]
+    map_version_id: str | None = None  # the map the log is read on: its own area's (JobSpec.map_of)
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +59,11 @@ class StageContext:
     _area_map: AreaMap | None | object = _UNREAD
 
     @property
+    def own_train_logs(self) -> list[LogRef]:
+        """The training logs of the job's own area (a base job's others are on other maps)."""
+        return [r for r in self.train_logs if r.id not in self.spec.base_logs]
+
+    @property
     def features(self) -> FeatureStore:
         return FeatureStore(self.blobs)
 
@@ -80,8 +87,16 @@ class StageContext:
             self._area_map = self._read_area_map()
         return self._area_map  # type: ignore[return-value]
 
+    def map_for(self, log: LogRef) -> AreaMap | None:
+        """The map a log is annotated and read on: the job's, or a base log's own area's."""
+        if log.map_version_id == self.spec.map_version_id:
+            return self.area_map()
+        return self._read_map(log.map_version_id)
+
     def _read_area_map(self) -> AreaMap | None:
-        map_id = self.spec.map_version_id
+        return self._read_map(self.spec.map_version_id)
+
+    def _read_map(self, map_id: str | None) -> AreaMap | None:
         if not map_id:
             return None
         with session_scope() as s:
@@ -93,12 +108,13 @@ class StageContext:
 
     # Where the job's artifacts live: every stage asks here, none computes another stage's keys.
     def feature_hashes(self, log: LogRef) -> dict[str, str]:
-        amap = self.area_map()
+        amap = self.map_for(log)
         return artifact_keys.feature_hashes(self.cfg, log.topics, amap.sha256 if amap is not None else None)
 
     def models_prefix(self, stage: str) -> str:
+        maps = [(m.sha256 if m is not None else None) for m in map(self.map_for, self.train_logs)]
         return artifact_keys.models_prefix(stage, self.cfg, [(r.sha256, r.topics) for r in self.train_logs],
-                                           self.spec.warm_start_bundle_id)
+                                           self.spec.warm_start_bundle_id, maps)
 
     def evaluation_key(self) -> str:
         return artifact_keys.evaluation_report(self.models_prefix("tune"), [r.sha256 for r in self.eval_logs])
@@ -110,7 +126,7 @@ class StageContext:
         return artifact_keys.stable_comparison(self.evaluation_key(), stable_bundle_id)
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=8)
 def _load_map(blob_key: str, sha256: str, blobs: BlobStore) -> AreaMap:
     # Building the spatial index is the costly part; a worker keeps the few maps it is working on.
     graph = parse_lane_graph_json(blobs.get_bytes(blob_key))
@@ -130,7 +146,8 @@ def load_context(job_id: str, stage: str, run: int, blobs: BlobStore) -> StageCo
             r = rows.get(log_id)
             if r is None:
                 raise ConfigError("log of the job no longer exists", job=job_id, log=log_id)
-            return LogRef(r.id, r.sha256, r.blob_key, r.road_test_id or r.id, dict(r.topics or {}))
+            return LogRef(r.id, r.sha256, r.blob_key, r.road_test_id or r.id, dict(r.topics or {}),
+                          spec.map_of(log_id))
 
         return StageContext(job_id, run, job.area_id, area.name, spec, spec.job_config(),
                             [ref(i) for i in spec.train_log_ids], [ref(i) for i in spec.eval_log_ids],

@@ -24,7 +24,9 @@ def validate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         rows = repo.logs_by_ids(s, [log.id for log in ctx.all_logs])
         for log in ctx.all_logs:
             row = rows[log.id]
-            if row.area_id != ctx.area_id:
+            # A base job's training logs of other areas are named in its spec; every other log is this area's.
+            base = log.id in ctx.spec.base_logs and log not in ctx.eval_logs
+            if row.area_id != ctx.area_id and not (base and row.area_id in ctx.spec.base_area_ids):
                 raise ConfigError("log belongs to another area", log=log.id)
             if row.status != "valid":
                 detail = f": {row.reason}" if row.reason else ""
@@ -33,40 +35,40 @@ def validate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
 
 
 def _log_tables(ctx: StageContext, log: LogRef, sub_keys: tuple[str, ...],
-                build: Callable[[StageContext, str, DriveLog], dict[str, FeatureTable]]) -> tuple[int, bool]:
+                build: Callable[[StageContext, LogRef, DriveLog], dict[str, FeatureTable]]) -> tuple[int, bool]:
     """One log's tables of a per-log stage; returns (samples, reused). Finished tables are reused."""
     hashes = ctx.feature_hashes(log)
     outputs = {sub: hashes[sub] for sub in sub_keys if sub in hashes}
     first, first_hash = next(iter(outputs.items()))
     if all(ctx.features.has(sub, log.sha256, h) for sub, h in outputs.items()):
         return len(ctx.features.get(first, log.sha256, first_hash)), True
-    tables = build(ctx, log.road_test_id, ctx.drive_log(log))
+    tables = build(ctx, log, ctx.drive_log(log))
     for sub, h in outputs.items():
         ctx.features.put(sub, log.sha256, h, tables[sub])
     return len(tables[first]), False
 
 
-def _annotate_build(ctx: StageContext, road_test_id: str, drive_log: DriveLog) -> dict[str, FeatureTable]:
+def _annotate_build(ctx: StageContext, log: LogRef, drive_log: DriveLog) -> dict[str, FeatureTable]:
     tables: dict[str, FeatureTable] = {
-        "labels": annotate_tracks(road_test_id, tracks_from_log(drive_log), ctx.cfg.annotate)}
-    amap = ctx.area_map()
+        "labels": annotate_tracks(log.road_test_id, tracks_from_log(drive_log), ctx.cfg.annotate)}
+    amap = ctx.map_for(log)  # a base log's own area's map
     if amap is not None:
         # Labels and the lane-sequence / exit features share their candidates: one pass makes all three.
-        result = annotate_with_features(road_test_id, drive_log, amap.graph, amap.index, ctx.cfg.labels)
+        result = annotate_with_features(log.road_test_id, drive_log, amap.graph, amap.index, ctx.cfg.labels)
         tables.update({"scene": result.labels, "lane_sequence": result.lane_features,
                        "junction": result.exit_features})
     return tables
 
 
 def annotate_log(ctx: StageContext, log: LogRef) -> tuple[int, bool]:
-    """Future-trajectory labels; with the job's map also scene labels and the lane-sequence and exit features."""
+    """Future-trajectory labels; with the log's map also scene labels and the lane-sequence and exit features."""
     return _log_tables(ctx, log, ("labels", *MAP_SUB_KEYS), _annotate_build)
 
 
-def _extract_build(ctx: StageContext, road_test_id: str, drive_log: DriveLog) -> dict[str, FeatureTable]:
+def _extract_build(ctx: StageContext, log: LogRef, drive_log: DriveLog) -> dict[str, FeatureTable]:
     tracks = tracks_from_log(drive_log)
-    return {"history": extract_history(road_test_id, tracks, ctx.cfg.history),
-            "pedestrian": extract_pedestrian_neighbourhood(road_test_id, tracks, ctx.cfg.pedestrian)}
+    return {"history": extract_history(log.road_test_id, tracks, ctx.cfg.history),
+            "pedestrian": extract_pedestrian_neighbourhood(log.road_test_id, tracks, ctx.cfg.pedestrian)}
 
 
 def extract_log(ctx: StageContext, log: LogRef) -> tuple[int, bool]:
@@ -75,7 +77,9 @@ def extract_log(ctx: StageContext, log: LogRef) -> tuple[int, bool]:
 
 
 def scene_tables(ctx: StageContext) -> list[FeatureTable] | None:
-    """The scene-label tables of every log of the job, or None when the job has no map."""
+    """The scene-label tables of every log of the job read on a map (a base log on its own area's), or
+    None when the job has no map."""
     if ctx.area_map() is None:
         return None
-    return [ctx.features.get("scene", log.sha256, ctx.feature_hashes(log)["scene"]) for log in ctx.all_logs]
+    return [ctx.features.get("scene", log.sha256, ctx.feature_hashes(log)["scene"]) for log in ctx.all_logs
+            if ctx.map_for(log) is not None]

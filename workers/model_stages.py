@@ -70,8 +70,11 @@ def tune(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     if amap is None:
         tuning["trajectory_cost"] = {"skipped": "the area has no map: trajectories are generated along its lanes"}
     else:
-        tuning["trajectory_cost"] = indirect.tune_cost_weights(ctx.cfg, models, data, lane_geometry(amap.index),
-                                                               _half(ctx.progress, 1), _logs(ctx, ctx.train_logs))
+        # Generation runs on the area's lanes: a base job tunes its cost on this area's own logs only.
+        own = ctx.own_train_logs
+        own_data = data if len(own) == len(ctx.train_logs) else job_rows(ctx, own, training=False)
+        tuning["trajectory_cost"] = indirect.tune_cost_weights(ctx.cfg, models, own_data, lane_geometry(amap.index),
+                                                               _half(ctx.progress, 1), _logs(ctx, own))
     save_models(ctx.blobs, prefix, models, {**extra, "tuning": tuning})
     cost = tuning["trajectory_cost"]
     return prefix, {"windows": int(len(data)), "models_tuned": len(tuning),

@@ -16,6 +16,7 @@ from core.errors import BundleError
 from core.evaluation.promotion import PromotionConfig, compare
 from core.labels import label_statistics
 from core.maps.json_format import dump_lane_graph_json
+from core.pipeline.spec import JobSpec
 from core.trajectory.cost import APOLLO_DEFAULT
 from storage import artifact_keys
 from storage import repositories as repo
@@ -47,7 +48,9 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "job_id": ctx.job_id,
         "created": created,
         "code_version": code_version,
-        "split": {"by": "log", "train_logs": logs(ctx.train_logs), "eval_logs": logs(ctx.eval_logs)},
+        "split": {"by": "log", "train_logs": logs(ctx.train_logs), "eval_logs": logs(ctx.eval_logs),
+                  **({"base_areas": _area_names(ctx.spec.base_area_ids),
+                      "base_logs": len(ctx.spec.base_logs)} if ctx.spec.base_logs else {})},
         "annotation": {st.counter: stages.get(st.name, {}).get(st.counter) for st in per_log_stages()},
         "labels": _label_report(ctx),
         "evaluation": {"windows": evaluation["windows"], "stride_steps": ctx.cfg.evaluation.stride_steps,
@@ -60,6 +63,11 @@ def _report(ctx: StageContext, version: int, created: str) -> dict[str, Any]:
         "tuning": tuned.get("tuning", {}),
         "config": ctx.cfg.as_dict(),
     }
+
+
+def _area_names(area_ids: tuple[str, ...]) -> list[str]:
+    with session_scope() as s:
+        return [getattr(repo.area_by_id(s, i), "name", i) for i in area_ids]
 
 
 def _samples(ctx: StageContext) -> tuple[bytes | None, dict[str, Any] | None]:
@@ -79,6 +87,7 @@ def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
     with session_scope() as s:
         stable = repo.stable_bundle(s, ctx.area_id)
         stable_ref = None if stable is None else (stable.id, stable.version)
+        trained = None if stable is None else _how_trained(repo.job_by_id(s, stable.job_id))
     if stable_ref is None:
         return {"promote": True, "reason": "the first bundle of the area", "stable_bundle_id": None}
     key = ctx.stable_key(stable_ref[0])
@@ -93,8 +102,19 @@ def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
                           min_behaviour_count=settings.promotion_min_behaviour_count)
     decision = compare(report["metrics"], comparison["metrics"], cfg)
     return {"promote": decision.promote, "reason": decision.reason, "comparisons": decision.compared,
-            "stable_bundle_id": stable_ref[0], "stable_version": stable_ref[1],
+            "stable_bundle_id": stable_ref[0], "stable_version": stable_ref[1], "stable_trained": trained,
             "stable_metrics": comparison["metrics"]}
+
+
+def _how_trained(job: Any) -> str:
+    """From scratch (this area's logs, no warm start), warm-started, or a base job (several areas): what
+    the report's adaptation table may call the stable bundle."""
+    spec = JobSpec.from_dict(job.spec) if job is not None else None
+    if spec is None:
+        return "unknown"
+    if spec.base_logs:
+        return "base job"
+    return "warm-started" if spec.warm_start_bundle_id else "from scratch"
 
 
 def _label_report(ctx: StageContext) -> dict[str, Any]:

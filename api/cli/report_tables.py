@@ -130,17 +130,25 @@ def training_table(report: dict[str, Any]) -> Table | None:
     return "Training", ["model", "device", "epochs", "samples", "samples/s", "time"], rows
 
 
-def zero_shot_table(report: dict[str, Any]) -> Table | None:
+def adaptation_table(report: dict[str, Any]) -> Table | None:
+    """A warm-started job on its own held-out rows: the source (base) bundle zero-shot, the models
+    fine-tuned here, and the area's stable bundle where it was trained from scratch (evaluated on the
+    same rows for promotion): what learning across areas and then adapting gains."""
     zs = report.get("zero_shot")
     if not zs:
         return None
+    promotion = report.get("promotion") or {}
+    scratch = promotion.get("stable_metrics") if promotion.get("stable_trained") == "from scratch" else None
     rows = []
     for name in _trajectory_models(zs["metrics"]):
-        here = report["metrics"].get(name, {})
-        for label, res in (("source bundle, zero-shot", zs["metrics"][name]), ("trained here", here)):
+        variants = [("source bundle, zero-shot", zs["metrics"][name]), ("fine-tuned here", report["metrics"].get(name))]
+        if scratch and name in scratch:
+            variants.insert(0, (f"from scratch (stable v{promotion.get('stable_version')})", scratch[name]))
+        for label, res in variants:
             m = _at(res.get("moving", []), 3.0) if res else None
             rows.append([name, label, _f(m and m["ade_m"]), _f(m and m["fde_m"]), str(m["count"] if m else 0)])
-    return (f"Moving to this area: source bundle {zs['bundle_id'][:8]} zero-shot vs trained here (moving, 3 s)",
+    return (f"Adapting source bundle {zs['bundle_id'][:8]}: zero-shot, fine-tuned here"
+            + (" and from scratch" if scratch else "") + " (moving, 3 s, this area's held-out logs)",
             ["model", "weights", "ADE 3 s", "FDE 3 s", "N"], rows)
 
 
@@ -182,7 +190,7 @@ def report_tables(report: dict[str, Any]) -> list[Table]:
                                                           "MR6 and N"),
         grouped_table(metrics, "by_type", "Per obstacle type, 3 s ADE/FDE (m) and N"),
         uncertainty_table(metrics), class_table(metrics), cost_table(report), training_table(report),
-        zero_shot_table(report)]
+        adaptation_table(report)]
     skipped = [[n, r["skipped"]] for n, r in metrics.items() if "skipped" in r]
     if skipped:
         tables.append(("Not evaluated", ["model", "reason"], skipped))

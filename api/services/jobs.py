@@ -63,14 +63,44 @@ def _warm_start(session: Session, scope: AreaScope, body: JobCreate) -> str | No
     return found[0].id
 
 
+# A base job's other areas bring at most this many logs: every one is annotated and read in training.
+MAX_BASE_LOGS = 2000
+
+
+def _base_logs(session: Session, scope: AreaScope, area: Area, body: JobCreate) -> tuple[dict[str, str | None],
+                                                                                       list[str]]:
+    """The valid logs of the base areas, each with its own area's latest map version, and those areas' ids."""
+    logs: dict[str, str | None] = {}
+    area_ids: list[str] = []
+    for name in dict.fromkeys(body.base_areas or []):
+        base = scoped.area(session, scope, name)
+        if base is None:
+            raise not_found("area", name)
+        if base.id == area.id:
+            raise ApiError(422, "invalid_job", f"base area {name!r} is the job's own area: its logs are in the job "
+                                               "already")
+        latest = repo.latest_map(session, base.id)
+        valid = sorted(repo.list_logs(session, base.id, status="valid"), key=lambda r: r.sha256)
+        if not valid:
+            raise ApiError(422, "invalid_job", f"base area {name!r} has no valid logs")
+        logs.update({r.id: latest.id if latest else None for r in valid})
+        area_ids.append(base.id)
+    if len(logs) > MAX_BASE_LOGS:
+        raise ApiError(422, "invalid_job", f"the base areas hold {len(logs)} valid logs; a job takes at most "
+                                           f"{MAX_BASE_LOGS} of theirs")
+    return logs, area_ids
+
+
 def create_job(session: Session, settings: Settings, area: Area, body: JobCreate, principal: Principal) -> Job:
     stages = _stages(body.stages)
     warm = _warm_start(session, principal.scope, body)
     cfg = job_config(body.models, body.config)
     train_ids, eval_ids = _split(session, principal.scope, area, body)
+    base_logs, base_area_ids = _base_logs(session, principal.scope, area, body)
     latest_map = repo.latest_map(session, area.id)
-    spec = JobSpec(tuple(train_ids), tuple(eval_ids), tuple(stages), cfg.as_dict(),
-                   latest_map.id if latest_map else None, warm)
+    spec = JobSpec(tuple(train_ids) + tuple(base_logs), tuple(eval_ids), tuple(stages), cfg.as_dict(),
+                   latest_map.id if latest_map else None, warm, base_logs=base_logs,
+                   base_area_ids=tuple(base_area_ids))
     job = Job(area_id=area.id, state="queued", run=1, spec=spec.as_dict())
     job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
     session.add(job)

@@ -55,7 +55,8 @@ class TrainingData:
     `semantic_map` sub-key of a row on demand (core.raster.source.SceneRasterSource) when the area has
     a map; `labels` carries the scene-label columns where they exist (behaviour, exits, sequences).
     `frames` holds each log's whole `history` table and `frame_rows` each row's index in its log's
-    table, so that a model can read the other agents of a row's frame; `lane_graph` is the area map."""
+    table, so that a model can read the other agents of a row's frame; `lane_graphs` holds each log's
+    map (its own area's: a job may train on several areas), None for a log whose area has none."""
 
     features: dict[str, dict[str, np.ndarray]]
     future_xy: np.ndarray  # (N, T, 2)
@@ -70,7 +71,7 @@ class TrainingData:
     sequences: list[list[list[int]]] | None = None
     frames: list[Any] | None = None  # core.features.table.FeatureTable per log
     frame_rows: np.ndarray | None = None  # (N,)
-    lane_graph: Any = None  # core.maps.model.LaneGraph
+    lane_graphs: list[Any] | None = None  # core.maps.model.LaneGraph per log, aligned with `frames`
 
     def __len__(self) -> int:
         return len(self.future_xy)
@@ -82,7 +83,15 @@ class TrainingData:
             None if self.keys is None else {k: v[rows] for k, v in self.keys.items()},
             None if self.log_index is None else self.log_index[rows], self.rasters,
             None if self.labels is None else {k: v[rows] for k, v in self.labels.items()}, self.sequences,
-            self.frames, None if self.frame_rows is None else self.frame_rows[rows], self.lane_graph)
+            self.frames, None if self.frame_rows is None else self.frame_rows[rows], self.lane_graphs)
+
+    def with_map(self, graph: Any) -> TrainingData:
+        """Every log on one map (one area's rows), or on none."""
+        self.lane_graphs = None if graph is None else [graph] * len(self.frames or [])
+        return self
+
+    def graph_of(self, log: int) -> Any:
+        return None if self.lane_graphs is None else self.lane_graphs[log]
 
     def groups(self) -> np.ndarray:
         return self.log_index if self.log_index is not None else np.zeros(len(self), np.int64)

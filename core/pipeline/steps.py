@@ -93,10 +93,11 @@ def skip_reason(model: PredictionModel, data: TrainingData) -> str | None:
     for sub in model.consumes:
         if sub == "semantic_map":
             if data.rasters is None:
-                return "needs the semantic-map raster, and the job's area has no map"
+                return ("needs the semantic-map raster of one map: the job's area has no map, or its logs are "
+                        "on several (a base job)")
         elif sub not in data.features:
             if sub in MAP_SUB_KEYS:
-                return f"needs the {sub!r} features, and the job's area has no map"
+                return f"needs the {sub!r} features, and the job's area (or one of its base areas) has no map"
             return f"needs the {sub!r} features, which these rows do not carry"
     label = getattr(model, "label_column", None)
     if label is not None and (data.labels is None or label not in data.labels or not (data.labels[label] >= 0).any()):

@@ -134,7 +134,7 @@ def test_a_multi_modal_models_modes_are_recorded_and_drawn(scene):
     from core.models.registry import model_class
 
     data, rasters, geom, logs, _ = scene
-    data.lane_graph = demo_map()
+    data.with_map(demo_map())
     scene_model = model_class("scene").from_overrides({"hidden": 16, "heads": 2, "layers": 1})
     doc = sample_document(CFG, {"scene": scene_model}, data, rasters, RASTER, geom, APOLLO_DEFAULT, logs)
     steps = int(round(max(CFG.evaluation.horizons_s) / CFG.annotate.step_s))

@@ -282,11 +282,40 @@ def scene_rows(history: dict[str, np.ndarray], targets: np.ndarray, frame: np.nd
 
 
 def concat_scene_rows(parts: list[SceneRows]) -> SceneRows:
-    """Several SceneRows (logs, frames) as one; all of one map."""
+    """Several SceneRows (logs, frames) as one. Parts on different maps (a job over several areas) get
+    one polyline set, the maps' end to end, with each part's indices shifted onto it."""
     offsets = np.cumsum([0] + [len(p.agent_table["type"]) for p in parts[:-1]])
     agents = np.concatenate([np.where(p.agents >= 0, p.agents + o, NONE) for p, o in zip(parts, offsets, strict=True)])
     table = {k: np.concatenate([p.agent_table[k] for p in parts]) for k in parts[0].agent_table}
+    poly, shifts = merge_polylines([p.poly for p in parts])
+    lanes = np.concatenate([np.where(p.lanes >= 0, p.lanes + piece, NONE) for p, (piece, _) in zip(parts, shifts,
+                                                                                                  strict=True)])
+    own = np.concatenate([np.where(p.own_lane >= 0, p.own_lane + lane, NONE) for p, (_, lane) in zip(parts, shifts,
+                                                                                                     strict=True)])
     return SceneRows(np.concatenate([p.history for p in parts]), np.concatenate([p.origin for p in parts]),
-                     np.concatenate([p.heading for p in parts]), agents, table,
-                     np.concatenate([p.lanes for p in parts]), np.concatenate([p.own_lane for p in parts]),
-                     parts[0].poly, parts[0].lane_points)
+                     np.concatenate([p.heading for p in parts]), agents, table, lanes, own, poly,
+                     parts[0].lane_points)
+
+
+def merge_polylines(polys: list[MapPolylines | None]) -> tuple[MapPolylines | None, list[tuple[int, int]]]:
+    """One MapPolylines for several (the same object counts once), and per entry the (piece, lane)
+    index shift onto it. Lanes of different maps are unrelated (the relation matrix is block diagonal)."""
+    distinct: list[MapPolylines] = []
+    for p in polys:
+        if p is not None and not any(p is d for d in distinct):
+            distinct.append(p)
+    if len(distinct) <= 1:
+        return (distinct[0] if distinct else None), [(0, 0)] * len(polys)
+    pieces = np.cumsum([0] + [len(d) for d in distinct])
+    lanes = np.cumsum([0] + [len(d.lane_ids) for d in distinct])
+    relation = np.zeros((lanes[-1], lanes[-1]), np.int8)
+    for d, a in zip(distinct, lanes[:-1].tolist(), strict=True):
+        relation[a:a + len(d.lane_ids), a:a + len(d.lane_ids)] = d.relation
+    merged = MapPolylines(
+        np.concatenate([d.points for d in distinct]), np.concatenate([d.directions for d in distinct]),
+        np.concatenate([np.where(d.lane >= 0, d.lane + a, NONE) for d, a in zip(distinct, lanes[:-1].tolist(),
+                                                                                 strict=True)]),
+        np.concatenate([d.junction for d in distinct]), np.concatenate([d.crosswalk for d in distinct]), relation,
+        tuple(f"{i}:{lane_id}" for i, d in enumerate(distinct) for lane_id in d.lane_ids))
+    shift = {id(d): (int(pieces[i]), int(lanes[i])) for i, d in enumerate(distinct)}
+    return merged, [shift[id(p)] if p is not None else (0, 0) for p in polys]

@@ -40,16 +40,22 @@ def polylines_for(graph: LaneGraph | None, config: SceneConfig) -> MapPolylines 
     return None if graph is None else map_polylines(graph, config.lane_piece_m, config.lane_points)
 
 
-def rows_of(data: TrainingData, poly: MapPolylines | None, config: SceneConfig) -> SceneRows:
-    """The scene rows of every row of `data`, each log's targets among that log's samples of their frame."""
+def rows_of(data: TrainingData, config: SceneConfig) -> SceneRows:
+    """The scene rows of every row of `data`, each log's targets among that log's samples of their frame,
+    on that log's own map (a job may train on several areas; the inputs are map-relative)."""
     if data.frames is None or data.frame_rows is None or data.log_index is None:
         raise ConfigError("the scene model needs its rows' frames (every sample of their logs)", model="scene")
     order, parts = [], []
+    polys: dict[int, MapPolylines | None] = {}  # per map object: logs of one area share their polylines
     for i, table in enumerate(data.frames):
         sel = np.flatnonzero(data.log_index == i)
         if len(sel):
-            parts.append(scene_rows(table.columns, data.frame_rows[sel], table.timestamps_ns, poly, config.agents,
-                                    config.agent_radius_m, config.lanes, config.lane_radius_m, config.lane_points))
+            graph = data.graph_of(i)
+            if id(graph) not in polys:
+                polys[id(graph)] = polylines_for(graph, config)
+            parts.append(scene_rows(table.columns, data.frame_rows[sel], table.timestamps_ns, polys[id(graph)],
+                                    config.agents, config.agent_radius_m, config.lanes, config.lane_radius_m,
+                                    config.lane_points))
             order.append(sel)
     if not parts:
         raise ConfigError("no rows to build scene inputs for", model="scene")
@@ -104,8 +110,8 @@ class SceneModel(TorchModel):
             raise ConfigError("no training sample has a current position and a future", model=self.name)
         sub = data.take(np.flatnonzero(usable))
         self.params["history_steps"] = int(sub.features["history"]["history_valid"].shape[1])
-        self.params["map"] = sub.lane_graph is not None
-        rows = rows_of(sub, polylines_for(sub.lane_graph, self.config), self.config)
+        self.params["map"] = any(g is not None for g in sub.lane_graphs or [])
+        rows = rows_of(sub, self.config)
         t = min(self.config.steps, sub.future_xy.shape[1])
         target = to_obstacle_points(sub.future_xy[:, :t], rows.origin, rows.heading).astype(np.float32)
         return self.fit_network(SceneDataset(rows, target, sub.future_valid[:, :t].copy()), sub.groups())
@@ -118,7 +124,7 @@ class SceneModel(TorchModel):
         return modes.numpy().astype(np.float64), torch.softmax(logits, -1).numpy().astype(np.float64)
 
     def predict_data(self, data: TrainingData, steps: int) -> TrajectoryPrediction:
-        rows = rows_of(data, polylines_for(data.lane_graph, self.config), self.config)
+        rows = rows_of(data, self.config)
         n, k = len(rows), self.config.modes
         modes, probs = np.zeros((n, k, self.config.steps, 2)), np.zeros((n, k))
         for a in range(0, n, PREDICT_BATCH):

@@ -155,3 +155,41 @@ def test_scene_onnx_graph_matches_torch():
     sig = model.params["signature"]
     assert [i["name"] for i in sig["inputs"]] == list(feeds)
     assert [i["shape"][1:] for i in sig["inputs"]] == [list(v.shape[1:]) for v in feeds.values()]
+
+
+def test_logs_on_different_maps_each_read_their_own_lanes():
+    """A base job's rows come from several areas: each log's targets select among its own map's
+    polylines, and the concatenation shifts every index onto one polyline set (relations stay per map)."""
+    from core.models.scene.model import rows_of
+
+    rows = arc_rows(n=64, future=20)
+    hist = rows.features["history"]
+    # Row 0 (log 0) drives east on lane "a" of the first map, row 1 (log 1) north on lane "x" of the second.
+    for row, (xy, heading) in enumerate([((20.0, 0.2), 0.0), ((10.3, 5.0), np.pi / 2)]):
+        hist["history_xy"][row, -1], hist["heading"][row] = xy, heading
+    data = _framed(rows)
+    config = _tiny().config
+    road = _two_lane_road()
+    # The second map crosses the first's place north to south: the same rows select other polylines on it.
+    far = LaneGraph({"x": Lane("x", np.array([[10.0, -60.0], [10.0, 60.0]]), 3.5, successors=["y"]),
+                     "y": Lane("y", np.array([[10.0, 60.0], [10.0, 120.0]]), 3.5, predecessors=["x"])})
+    logs = int(data.log_index.max()) + 1
+    assert logs >= 2
+    data.lane_graphs = [road if i % 2 == 0 else far for i in range(logs)]
+    merged = rows_of(data, config)
+    for graph in (road, far):
+        alone = rows_of(data.take(np.arange(len(data))).with_map(graph), config)
+        mine = np.flatnonzero(np.isin(data.log_index, [i for i in range(logs) if data.lane_graphs[i] is graph]))
+        # The same polylines, by their map-frame points, and the same own lane, by id.
+        want = np.where(alone.lanes[mine, :, None, None] >= 0, alone.poly.points[alone.lanes[mine]], np.nan)
+        got = np.where(merged.lanes[mine, :, None, None] >= 0, merged.poly.points[merged.lanes[mine]], np.nan)
+        assert np.array_equal(want, got, equal_nan=True)
+        own_alone = [alone.poly.lane_ids[i] if i >= 0 else None for i in alone.own_lane[mine]]
+        own_merged = [merged.poly.lane_ids[i].split(":", 1)[1] if i >= 0 else None for i in merged.own_lane[mine]]
+        assert own_alone == own_merged
+    assert [merged.poly.lane_ids[i] for i in merged.own_lane[:2]] == ["0:a", "1:x"]
+    # No relation crosses maps, and each map's block is its own relation matrix.
+    n_road = len(map_polylines(road, config.lane_piece_m, config.lane_points).lane_ids)
+    assert (merged.poly.relation[:n_road, n_road:] == 0).all() and (merged.poly.relation[n_road:, :n_road] == 0).all()
+    feeds = merged.feeds()
+    assert feeds["lanes"].shape[0] == len(data) and np.isfinite(feeds["lanes"]).all()

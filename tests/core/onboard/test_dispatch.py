@@ -102,7 +102,7 @@ def test_each_obstacle_gets_its_roles_model_and_the_offline_models_output(setup)
         # obstacles and the bundle's map, offline among the log's rows of that timestamp.
         framed = TrainingData(feats, np.zeros((len(at), 0, 2)), np.zeros((len(at), 0), bool), 0.1,
                               log_index=np.zeros(len(at), np.int64), frames=[hist], frame_rows=at,
-                              lane_graph=demo_map())
+                              lane_graphs=[demo_map()])
         ref = models["scene"].predict_data(framed, HORIZON_STEPS)
         got = predictor.run("scene", rows)
         assert np.abs(got.modes - ref.modes).max() < 1e-3 and np.abs(got.points - ref.points).max() < 1e-3
