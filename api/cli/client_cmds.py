@@ -69,12 +69,14 @@ def jobs_start(
     eval_log: list[str] = typer.Option(None, "--eval-log", help="Held-out log id (repeatable)"),
     config: str = typer.Option("{}", help="Config overrides as JSON"),
     warm_start: str = typer.Option(None, "--warm-start", help="Bundle id of another area to start from"),
+    base_area: list[str] = typer.Option(None, "--base-area",
+                                        help="Another area whose valid logs join training: a base bundle (repeatable)"),
     follow_it: bool = typer.Option(True, "--follow/--no-follow"), url: str | None = URL, key: str | None = KEY,
 ) -> None:
     """Start a job on the area's valid logs and follow its progress."""
     c = client(url, key)
     job = c.start_job(area, models=models or None, eval_log_ids=eval_log or None, config=json.loads(config),
-                      warm_start_bundle_id=warm_start)
+                      warm_start_bundle_id=warm_start, base_areas=base_area or None)
     console.print(f"job {job['id']} queued: {len(job['train_log_ids'])} training log(s), "
                   f"{len(job['eval_log_ids'])} held out")
     if follow_it:

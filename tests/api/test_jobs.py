@@ -48,6 +48,13 @@ def test_job_config_errors_are_422_and_named(app_client, keys, alpha_logs):
     assert r.status_code == 422 and "at least one training and one held-out log" in r.json()["message"]
     r = _start(app_client, keys["uploader"], log_ids=["not-a-log"])
     assert r.status_code == 422 and "not-a-log" in r.json()["message"]
+    # Base areas: only areas the key sees, never the job's own, at most 8.
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, base_areas=["beta"])
+    assert r.status_code == 404 and "beta" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, base_areas=["alpha"])
+    assert r.status_code == 422 and "job's own area" in r.json()["message"]
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, base_areas=[f"a{i}" for i in range(9)])
+    assert r.status_code == 422
 
 
 def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path):
