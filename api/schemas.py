@@ -11,10 +11,12 @@ NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
 
 
 class TopicsModel(BaseModel):
-    obstacles: str = "/perception/obstacles"
-    pose: str = "/localization/pose"
-    plan: str = "/planning/trajectory"
-    metadata: str = "/metadata"
+    """The four channel topics; they must differ (core.logs.validate.check_topics)."""
+
+    obstacles: str = Field("/perception/obstacles", min_length=1, max_length=256)
+    pose: str = Field("/localization/pose", min_length=1, max_length=256)
+    plan: str = Field("/planning/trajectory", min_length=1, max_length=256)
+    metadata: str = Field("/metadata", min_length=1, max_length=256)
 
 
 class AreaBase(BaseModel):

@@ -15,7 +15,8 @@ HEADERS = {
     b"strict-transport-security": b"max-age=31536000",  # ignored by browsers over plain HTTP
 }
 STRICT_CSP = b"default-src 'none'; frame-ancestors 'none'"
-DOC_PATHS = ("/docs", "/redoc")
+# Exactly FastAPI's documentation pages: a prefix would exempt any path that starts alike (/docsx, /redoc/..).
+DOC_PATHS = frozenset({"/docs", "/docs/oauth2-redirect", "/redoc"})
 
 
 class SecurityHeaders:
@@ -26,7 +27,7 @@ class SecurityHeaders:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        docs = scope.get("path", "").startswith(DOC_PATHS)
+        docs = scope.get("path", "") in DOC_PATHS
 
         async def add(message: Message) -> None:
             if message["type"] == "http.response.start":

@@ -12,8 +12,11 @@ from core.errors import ConfigError
 
 def number(section: str, key: str, value: Any, lo: float, hi: float, *, integer: bool = False,
            open_lo: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, Real) or (integer and int(value) != value):
-        kind = "an integer" if integer else "a number"
+    kind = "an integer" if integer else "a number"
+    # NaN and infinities first: int() of them raises, and NaN passes every range comparison.
+    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
+        raise ConfigError(f"{section}.{key} must be {kind}, not {value!r}", section=section, key=key)
+    if integer and int(value) != value:
         raise ConfigError(f"{section}.{key} must be {kind}, not {value!r}", section=section, key=key)
     ok_lo = value > lo if open_lo else value >= lo
     if not (ok_lo and value <= hi and math.isfinite(value)):

@@ -103,6 +103,11 @@ class Settings(BaseSettings):
     def is_embedded(self) -> bool:
         return self.database_url.startswith("sqlite")
 
+    def sqlite_files(self) -> list[Path]:
+        """The embedded setup's SQLite database files (database, broker, result backend), where used."""
+        urls = (self.database_url, self.broker_url, self.result_backend)
+        return [Path(u.split("sqlite:///", 1)[1]) for u in urls if "sqlite:///" in u]
+
 
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:

@@ -27,6 +27,12 @@ def prepare_service(migrate: bool = True, owns_workers: bool = False) -> str | N
 
     settings = get_settings()
     settings.home_dir.mkdir(parents=True, exist_ok=True)
+    for path in settings.sqlite_files():
+        # Created owner-only before SQLite or Celery opens them (they hold every key's hash and the jobs);
+        # SQLite gives its journal files the database file's mode.
+        path.parent.mkdir(parents=True, exist_ok=True)
+        os.close(os.open(path, os.O_CREAT | os.O_WRONLY, 0o600))
+        path.chmod(0o600)
     if migrate:
         upgrade_to_head(settings.database_url)
     from workers.celery_app import declare_queues

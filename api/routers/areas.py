@@ -8,6 +8,8 @@ from sqlalchemy.exc import IntegrityError
 from api.deps import PrincipalDep, SessionDep, visible_area
 from api.errors import ApiError
 from api.schemas import AreaCreate, AreaPublic
+from core.logs.contract import Topics
+from core.logs.validate import check_topics
 from storage import scoped
 from storage.models import Area
 
@@ -17,6 +19,8 @@ router = APIRouter(prefix="/v1/areas", tags=["areas"])
 @router.post("", response_model=AreaPublic, status_code=201)
 def create_area(body: AreaCreate, session: SessionDep, principal: PrincipalDep) -> Area:
     principal.require("admin")
+    # The reader tells channels apart by topic alone: equal topics would reject every log of the area.
+    check_topics(Topics(**body.topics.model_dump()))
     area = Area(name=body.name, description=body.description, geofence=[list(p) for p in body.geofence],
                 origin_lat=body.origin_lat, origin_lon=body.origin_lon, topics=body.topics.model_dump())
     session.add(area)

@@ -53,6 +53,13 @@ def test_area_validation_errors_are_readable(app_client, keys, areas):
     r = app_client.post("/v1/areas", headers=auth(keys["admin"]),
                         json={"name": "alpha", "geofence": GEOFENCE, "origin_lat": 1, "origin_lon": 1})
     assert r.status_code == 409
+    # Equal topics would make every log of the area unreadable: refused at creation, and nothing is created.
+    same = dict.fromkeys(("obstacles", "pose", "plan", "metadata"), "/all")
+    r = app_client.post("/v1/areas", headers=auth(keys["admin"]),
+                        json={"name": "same-topics", "geofence": GEOFENCE, "origin_lat": 1, "origin_lon": 1,
+                              "topics": same})
+    assert r.status_code == 422 and "distinct" in r.json()["message"]
+    assert app_client.get("/v1/areas/same-topics", headers=auth(keys["admin"])).status_code == 404
 
 
 def test_health(app_client):
@@ -72,6 +79,11 @@ def test_security_headers_and_no_cors(app_client, keys, areas):
                                                    "Access-Control-Request-Method": "GET"})
     assert "access-control-allow-origin" not in pre.headers
     assert app_client.get("/healthz").headers["referrer-policy"] == "no-referrer"  # errors and health too
+    # Only the documentation pages themselves keep the browser's default policy, not paths that start alike.
+    assert "content-security-policy" not in app_client.get("/docs").headers
+    for path in ("/docsx", "/docs/../v1/areas", "/redoc/anything", "/docs-private"):
+        got = app_client.get(path).headers.get("content-security-policy")
+        assert got == "default-src 'none'; frame-ancestors 'none'", path
 
 
 def test_failed_keys_are_rate_limited_per_address(app_client, keys, areas):

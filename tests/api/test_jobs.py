@@ -48,6 +48,17 @@ def test_job_config_errors_are_422_and_named(app_client, keys, alpha_logs):
     assert r.status_code == 422 and "at least one training and one held-out log" in r.json()["message"]
     r = _start(app_client, keys["uploader"], log_ids=["not-a-log"])
     assert r.status_code == 422 and "not-a-log" in r.json()["message"]
+    # NaN, infinities and overflowing numbers, which Python's JSON parser accepts, are config errors too.
+    for token in ("NaN", "Infinity", "-Infinity", "1e400"):
+        body = json.dumps({"models": ["constant_velocity", "lstm"], "log_ids": alpha_logs,
+                           "config": {"models": {"lstm": {"epochs": "TOKEN"}}}}).replace('"TOKEN"', token)
+        r = app_client.post("/v1/areas/alpha/jobs", headers={**auth(keys["uploader"]), "Content-Type":
+                            "application/json"}, content=body)
+        assert r.status_code == 422 and "epochs" in r.json()["message"], \
+            (token, r.status_code, r.text)
+    r = app_client.post("/v1/areas/alpha/jobs", headers={**auth(keys["uploader"]), "Content-Type": "application/json"},
+                        content='{"models": ["constant_velocity"], "eval_fraction": NaN}')
+    assert r.status_code == 422, r.text
     # Base areas: only areas the key sees, never the job's own, at most 8.
     r = _start(app_client, keys["uploader"], log_ids=alpha_logs, base_areas=["beta"])
     assert r.status_code == 404 and "beta" in r.json()["message"]

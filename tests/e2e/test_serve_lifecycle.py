@@ -1,4 +1,5 @@
-"""Stopping `fleetcast serve` stops its embedded worker too: no orphaned worker keeps running."""
+"""Stopping `fleetcast serve` stops its embedded worker too: no orphaned worker keeps running. Its
+SQLite files are the owner's alone."""
 
 import os
 import signal
@@ -33,6 +34,9 @@ def test_the_embedded_worker_stops_with_serve(tmp_path, sig):
     try:
         wait_http_ready(f"http://127.0.0.1:{port}", proc, tmp_path / "serve.log")
         workers = wait_for(lambda: _children(proc.pid), 30, "the embedded worker process")
+        home = tmp_path / "home"
+        for name in ("fleetcast.db", "broker.db", "results.db", "admin-key.txt"):
+            assert (home / name).stat().st_mode & 0o777 == 0o600, name
         os.kill(proc.pid, sig)  # the serve process alone, not its process group
         proc.wait(timeout=60)
         wait_for(lambda: not any(_alive(w) for w in workers), 60, "the worker to exit")
