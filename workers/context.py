@@ -4,7 +4,7 @@ each base log's own area map), the stores, and where each artifact of the job li
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 from core.errors import ConfigError
@@ -57,6 +57,8 @@ class StageContext:
     progress: StageProgress
     # The job's map, read once per stage run: every log's keys and rows ask for it.
     _area_map: AreaMap | None | object = _UNREAD
+    # A base job's other areas' maps by version id, likewise read once per stage run.
+    _base_maps: dict[str, AreaMap | None] = field(default_factory=dict)
 
     @property
     def own_train_logs(self) -> list[LogRef]:
@@ -91,7 +93,9 @@ class StageContext:
         """The map a log is annotated and read on: the job's, or a base log's own area's."""
         if log.map_version_id == self.spec.map_version_id:
             return self.area_map()
-        return self._read_map(log.map_version_id)
+        if log.map_version_id not in self._base_maps:
+            self._base_maps[log.map_version_id] = self._read_map(log.map_version_id)
+        return self._base_maps[log.map_version_id]
 
     def _read_area_map(self) -> AreaMap | None:
         return self._read_map(self.spec.map_version_id)
