@@ -22,10 +22,11 @@ from workers.context import LogRef, StageContext
 def validate(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
     with session_scope() as s:
         rows = repo.logs_by_ids(s, [log.id for log in ctx.all_logs])
+        held_out = set(ctx.spec.eval_log_ids)
         for log in ctx.all_logs:
             row = rows[log.id]
             # A base job's training logs of other areas are named in its spec; every other log is this area's.
-            base = log.id in ctx.spec.base_logs and log not in ctx.eval_logs
+            base = log.id in ctx.spec.base_logs and log.id not in held_out
             if row.area_id != ctx.area_id and not (base and row.area_id in ctx.spec.base_area_ids):
                 raise ConfigError("log belongs to another area", log=log.id)
             if row.status != "valid":

@@ -79,13 +79,12 @@ class _Stacked:
     def of(cls, tracks: list, t_s: list[np.ndarray], xy: list[np.ndarray]) -> _Stacked:
         counts = [len(t) for t in t_s]
 
-        def cat(name: str) -> np.ndarray:
-            return concat_field(tracks, name)
+        def pair(a: str, b: str) -> np.ndarray:
+            return np.stack([concat_field(tracks, a), concat_field(tracks, b)], axis=1)
 
         return cls(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), np.concatenate(t_s),
-                   np.concatenate(xy).astype(np.float64), cat("heading"), np.stack([cat("vx"), cat("vy")], axis=1),
-                   np.stack([cat("length"), cat("width")], axis=1),
-                   np.repeat(np.array([type_code(tr) for tr in tracks], np.int8), counts))
+                   np.concatenate(xy).astype(np.float64), concat_field(tracks, "heading"), pair("vx", "vy"),
+                   pair("length", "width"), np.repeat(np.array([type_code(tr) for tr in tracks], np.int8), counts))
 
 
 def _columns(s: _Stacked, rows: np.ndarray, row_track: np.ndarray, config: HistoryConfig) -> dict[str, np.ndarray]:

@@ -97,13 +97,13 @@ def build_batch(tracks: Mapping[str, Track], config: LabelConfig, futures: bool 
     n = len(t_ns)
     first_t = np.repeat(np.array([t.timestamps_ns[0] for t in ordered], dtype=np.int64), counts) if ids else t_ns
     t_s = (t_ns - first_t) / 1e9  # each track's time since its first sample
-    heading = cat("heading")
+    x, y, heading = cat("x"), cat("y"), cat("heading")
     if futures and n:
         # Headings resample as unit vectors: interpolating angles would jump at +-pi. Every track in one
         # pass of the one resampler.
         query = t_s[:, None] + (np.arange(h + 1) * config.step_s)[None, :]
-        both, fut_valid = sample_tracks(t_s, np.column_stack([cat("x"), cat("y"), np.cos(heading), np.sin(heading)]),
-                                        offsets, query, rank, config.max_gap_s)
+        both, fut_valid = sample_tracks(t_s, np.column_stack([x, y, np.cos(heading), np.sin(heading)]), offsets,
+                                        query, rank, config.max_gap_s)
         fut_xy, uv = both[..., :2], both[..., 2:]
         fut_h = np.arctan2(uv[..., 1], uv[..., 0])
     else:
@@ -125,8 +125,8 @@ def build_batch(tracks: Mapping[str, Track], config: LabelConfig, futures: bool 
         offsets=offsets,
         track=rank,
         t_ns=t_ns,
-        x=cat("x"),
-        y=cat("y"),
+        x=x,
+        y=y,
         heading=heading,
         vx=cat("vx"),
         vy=cat("vy"),

@@ -134,5 +134,11 @@ def tracks_from_log(log: DriveLog) -> dict[str, Track]:
 def concat_field(tracks: Sequence[Track], name: str, dtype: type = np.float64) -> np.ndarray:
     """One field of many tracks end to end (a scalar field counts once per sample): the stacked form that
     the batched transforms (core.labels.batch, core.features.history) read."""
-    parts = [v if np.ndim(v) else np.full(len(t.timestamps_ns), v) for t in tracks for v in (getattr(t, name),)]
-    return np.concatenate(parts).astype(dtype, copy=False) if parts else np.zeros(0, dtype)
+    if not tracks:
+        return np.zeros(0, dtype)
+
+    def field_of(t: Track) -> np.ndarray:
+        v = getattr(t, name)
+        return v if np.ndim(v) else np.full(len(t.timestamps_ns), v)
+
+    return np.concatenate([field_of(t) for t in tracks]).astype(dtype, copy=False)
