@@ -16,6 +16,7 @@ from core.errors import BundleError
 from core.evaluation.promotion import PromotionConfig, compare
 from core.labels import label_statistics
 from core.maps.json_format import dump_lane_graph_json
+from core.onboard.dispatch import served
 from core.pipeline.spec import JobSpec
 from core.trajectory.cost import APOLLO_DEFAULT
 from storage import artifact_keys
@@ -82,12 +83,14 @@ def _samples(ctx: StageContext) -> tuple[bytes | None, dict[str, Any] | None]:
                   "missing": doc["missing"]}
 
 
-def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
-    """Whether this bundle replaces the area's stable one (core/evaluation/promotion.py)."""
+def _promotion(ctx: StageContext, report: dict[str, Any], dispatch: dict[str, list[str]]) -> dict[str, Any]:
+    """Whether this bundle replaces the area's stable one (core/evaluation/promotion.py): its models,
+    and the dispatch its manifest carries, against the stable bundle's on this job's held-out rows."""
     with session_scope() as s:
         stable = repo.stable_bundle(s, ctx.area_id)
         stable_ref = None if stable is None else (stable.id, stable.version)
         trained = None if stable is None else _how_trained(repo.job_by_id(s, stable.job_id))
+        stable_dispatch = None if stable is None else ((stable.manifest or {}).get("onboard") or {}).get("dispatch")
     if stable_ref is None:
         return {"promote": True, "reason": "the first bundle of the area", "stable_bundle_id": None}
     key = ctx.stable_key(stable_ref[0])
@@ -100,10 +103,12 @@ def _promotion(ctx: StageContext, report: dict[str, Any]) -> dict[str, Any]:
     cfg = PromotionConfig(relative_tolerance=settings.promotion_relative_tolerance,
                           absolute_tolerance_m=settings.promotion_absolute_tolerance_m,
                           min_behaviour_count=settings.promotion_min_behaviour_count)
-    decision = compare(report["metrics"], comparison["metrics"], cfg)
+    new_served = served(dispatch, report["metrics"])
+    stable_served = None if stable_dispatch is None else served(stable_dispatch, comparison["metrics"])
+    decision = compare(report["metrics"], comparison["metrics"], cfg, new_served, stable_served)
     return {"promote": decision.promote, "reason": decision.reason, "comparisons": decision.compared,
             "stable_bundle_id": stable_ref[0], "stable_version": stable_ref[1], "stable_trained": trained,
-            "stable_metrics": comparison["metrics"]}
+            "stable_metrics": comparison["metrics"], "dispatched": new_served, "stable_dispatched": stable_served}
 
 
 def _how_trained(job: Any) -> str:
@@ -193,7 +198,8 @@ def package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
         expires = (now + timedelta(days=get_settings().bundle_lifetime_days)).isoformat()
         report = _report(ctx, version, created)
         samples, report["samples"] = _samples(ctx)
-        promotion = _promotion(ctx, report)
+        onboard = _onboard(ctx, report)
+        promotion = _promotion(ctx, report, onboard["dispatch"])
         report["promotion"] = promotion
         with tempfile.TemporaryDirectory() as tmp:
             files, entries = model_entries(models, Path(tmp))
@@ -213,7 +219,7 @@ def package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                 "training_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.train_logs],
                 "eval_logs": [{"id": r.id, "sha256": r.sha256} for r in ctx.eval_logs],
                 "models": entries, "trajectory_cost": trajectory_cost, "map": map_entry, "raster": raster_entry,
-                "onboard": _onboard(ctx, report),
+                "onboard": onboard,
                 "config": ctx.cfg.as_dict(), "metrics_summary": _metrics_summary(report),
             }
             archive = Path(tmp) / "bundle.tar"

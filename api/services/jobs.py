@@ -92,6 +92,9 @@ def _base_logs(session: Session, scope: AreaScope, area: Area, body: JobCreate) 
 
 
 def create_job(session: Session, settings: Settings, area: Area, body: JobCreate, principal: Principal) -> Job:
+    if "onboard" in body.config and principal.role != "admin":
+        # What vehicles run is chosen by the job's own report; overriding that choice is an admin's call.
+        raise ApiError(403, "forbidden", "only an admin key may set the onboard dispatch (config.onboard)")
     stages = _stages(body.stages)
     warm = _warm_start(session, principal.scope, body)
     cfg = job_config(body.models, body.config)

@@ -25,6 +25,7 @@ manifest records what was measured and chosen (`onboard.rule`).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,6 +47,8 @@ _VEHICLE_ROLE = {int(Priority.CAUTION): "vehicle_caution", int(Priority.NORMAL):
 # covers bicycles and unknown obstacles, scored together where both occur.
 RANKED_ROLES = {"vehicle_caution": ("vehicle",), "vehicle_normal": ("vehicle",), "pedestrian": ("pedestrian",),
                 "other": ("bicycle", "unknown")}
+# Every role's obstacles as the report types them: what the promotion gate scores the dispatch on.
+SCORED_ROLES = {**RANKED_ROLES, "vehicle_ignore": ("vehicle",)}
 RANK_HORIZON_S = 3.0
 RANK_MIN_WINDOWS = 30  # fewer held-out windows than this measure nothing: the listed order stands
 
@@ -121,6 +124,21 @@ class DispatchConfig:
         return out
 
 
+def served(lists: dict[str, list[str]], metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per role, the model a bundle with these role `lists` serves it with, and that model's 3 s ADE /
+    FDE over the role's obstacle types in `metrics` (an evaluate stage's, per model). The served model is
+    the first listed one that was evaluated (the bundle carries it), as the vehicle resolves it. The
+    report has no per-priority rows, so the vehicle roles are scored on every vehicle window; a role
+    with fewer than RANK_MIN_WINDOWS windows is left out (it measures nothing)."""
+    out = {}
+    for role, types in SCORED_ROLES.items():
+        model = next((m for m in lists.get(role, []) if "by_type" in (metrics.get(m) or {})), None)
+        scores = None if model is None else _role_scores(metrics[model], types)
+        if scores is not None:
+            out[role] = {"model": model, "ade_m": scores[0], "fde_m": scores[1], "windows": scores[2]}
+    return out
+
+
 def role_of(type_code: int, priority: int) -> str:
     if type_code == TYPE_CODES["vehicle"]:
         return _VEHICLE_ROLE[int(priority)]
@@ -130,12 +148,19 @@ def role_of(type_code: int, priority: int) -> str:
 def _role_ade(result: dict | None, types: tuple[str, ...]) -> tuple[float, int] | None:
     """A model's ADE at RANK_HORIZON_S over the report's rows of `types`, window-weighted, or None
     where it was not measured on enough of them."""
+    scores = _role_scores(result, types)
+    return None if scores is None else (scores[0], scores[2])
+
+
+def _role_scores(result: dict | None, types: tuple[str, ...]) -> tuple[float, float, int] | None:
+    """(ADE, FDE, windows) at RANK_HORIZON_S over the rows of `types`, window-weighted, or None."""
     if not result or "by_type" not in result:
         return None
-    total, count = 0.0, 0
+    ade, fde, count = 0.0, 0.0, 0
     for name in types:
         row = next((m for m in result["by_type"].get(name, []) if abs(m["horizon_s"] - RANK_HORIZON_S) < 1e-9), None)
         if row and row["count"] and row["ade_m"] is not None:
-            total += row["ade_m"] * row["count"]
+            ade += row["ade_m"] * row["count"]
+            fde += (row.get("fde_m") if row.get("fde_m") is not None else math.nan) * row["count"]
             count += row["count"]
-    return (total / count, count) if count >= RANK_MIN_WINDOWS else None
+    return (ade / count, fde / count, count) if count >= RANK_MIN_WINDOWS else None

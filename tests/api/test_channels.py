@@ -32,9 +32,9 @@ def gamma_logs(app_client, keys, tmp_path_factory):
     return ids
 
 
-def _job(app_client, key, ids, config=None) -> dict:
+def _job(app_client, key, ids, config=None, models=BASELINES) -> dict:
     r = app_client.post(f"/v1/areas/{AREA}/jobs", headers=auth(key),
-                        json={"log_ids": ids, "eval_log_ids": ids[2:], "models": list(BASELINES),
+                        json={"log_ids": ids, "eval_log_ids": ids[2:], "models": list(models),
                               "config": config or {}})
     assert r.status_code == 202, r.text
     job = wait_job(app_client, key, r.json()["id"])
@@ -92,3 +92,24 @@ def test_a_worse_bundle_stays_a_candidate_and_admins_promote_and_roll_back(app_c
         (2, "stable", "promoted"), (3, "stable", "rolled_back"), (1, "stable", "rolled_back")]
     assert [e["seq"] for e in history] == sorted(e["seq"] for e in history)
     assert history[-2]["actor"] != "system" and history[-2]["reason"] == "regressed"
+
+
+def test_a_job_that_dispatches_every_role_to_a_worse_model_stays_a_candidate(app_client, keys, gamma_logs):
+    # The stable bundle's vehicles run CV, the best of the baselines on these logs. The new job trains
+    # the same models on the same logs (every model as good as the stable's: its own comparison passes),
+    # but its dispatch sends every role to the Kalman filter. (The gate's own test sends every role to
+    # CV against a stable scene model: tests/core/evaluation/test_promotion.py.)
+    admin = keys["admin"]
+    stable = _stable(app_client, admin)
+    roles = ("vehicle_caution", "vehicle_normal", "vehicle_ignore", "pedestrian", "other")
+    every_kf = {"onboard": {**{role: ["kalman"] for role in roles}, "rank_by_report": False}}
+    job = _job(app_client, admin, gamma_logs, every_kf)
+    report = app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=auth(admin)).json()
+    promotion = report["promotion"]
+    assert _stable(app_client, admin)["id"] == stable["id"], (promotion["dispatched"],
+                                                               promotion["stable_dispatched"])
+    assert promotion["promote"] is False
+    assert "dispatch vehicle_normal runs kalman" in promotion["reason"], promotion["reason"]
+    assert "stable runs constant_velocity" in promotion["reason"]
+    # The models themselves are as good as the stable's: only the dispatch failed.
+    assert "kalman overall" not in promotion["reason"] and "constant_velocity overall" not in promotion["reason"]

@@ -68,6 +68,16 @@ def test_job_config_errors_are_422_and_named(app_client, keys, alpha_logs):
     assert r.status_code == 422
 
 
+def test_only_admins_override_the_onboard_dispatch(app_client, keys, alpha_logs):
+    every_cv = {"onboard": {role: ["constant_velocity"] for role in ("vehicle_caution", "vehicle_normal",
+                                                                    "vehicle_ignore", "pedestrian", "other")}}
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, config=every_cv, stages=["validate"])
+    assert r.status_code == 403 and "config.onboard" in r.json()["message"]
+    r = _start(app_client, keys["admin"], log_ids=alpha_logs, config=every_cv, stages=["validate"])
+    assert r.status_code == 202, r.text
+    wait_job(app_client, keys["admin"], r.json()["id"])
+
+
 def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path):
     h = auth(keys["uploader"])
     r = _start(app_client, keys["uploader"], log_ids=alpha_logs, eval_log_ids=[alpha_logs[2]],

@@ -41,3 +41,25 @@ def test_nan_never_passes():
 def test_a_bundle_that_drops_a_model_of_the_stable_one_is_not_promoted():
     d = compare({"kalman": _metrics(1.0, 2.0)}, {"kalman": _metrics(1.0, 2.0), "lstm": _metrics(1.0, 2.0)}, CFG)
     assert not d.promote and "lacks trajectory model(s) lstm" in d.reason
+
+
+def _typed(ade: float, fde: float) -> dict:
+    row = {"horizon_s": 3.0, "count": 200, "ade_m": ade, "fde_m": fde}
+    return {"overall": [row], "by_type": {"vehicle": [row]}}
+
+
+def test_a_dispatch_to_a_worse_model_is_kept_although_every_model_is_as_good():
+    from core.onboard.dispatch import DispatchConfig, served
+
+    metrics = {"scene": _typed(1.1, 2.8), "constant_velocity": _typed(1.6, 4.3)}
+    default = DispatchConfig().ranked(metrics)[0].as_dict()
+    every_cv = {role: ["constant_velocity"] for role in default}
+    stable = served(default, metrics)
+    assert stable["vehicle_normal"]["model"] == "scene" and stable["vehicle_ignore"]["model"] == "constant_velocity"
+    # The same models on the same rows: only the dispatch differs.
+    d = compare(metrics, metrics, CFG, served(every_cv, metrics), stable)
+    assert not d.promote
+    assert "dispatch vehicle_caution runs constant_velocity: 3 s ADE 1.600 m" in d.reason
+    assert "stable runs scene" in d.reason
+    d = compare(metrics, metrics, CFG, served(default, metrics), stable)
+    assert d.promote and "each role's dispatched model" in d.reason
