@@ -8,6 +8,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
+from api.body_limit import BodyLimit
 from api.dashboard.install import install_dashboard
 from api.errors import install_error_handlers
 from api.prometheus import RequestTimer
@@ -33,6 +34,7 @@ async def _lifespan(_app: FastAPI) -> AsyncIterator[None]:
 def create_app() -> FastAPI:
     app = FastAPI(title="Fleetcast API", version="1", description=DESCRIPTION, lifespan=_lifespan)
     install_error_handlers(app)
+    app.add_middleware(BodyLimit)
     app.add_middleware(SecurityHeaders)
     app.add_middleware(RequestTimer)
     for module in (health, prometheus, areas, maps, logs, bundles):

@@ -65,4 +65,5 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_req: Request, exc: StarletteHTTPException) -> JSONResponse:
-        return JSONResponse(_body("http_error", str(exc.detail)), status_code=exc.status_code)
+        error = "too_large" if exc.status_code == 413 else "http_error"
+        return JSONResponse(_body(error, str(exc.detail)), status_code=exc.status_code)

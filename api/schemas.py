@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -72,19 +72,29 @@ class LogPublic(BaseModel):
     created_at: datetime
 
 
+MAX_JOB_LOGS = 5000  # log ids of one job, training and held out each (docs/api.md)
+LogId = Annotated[str, Field(max_length=64)]
+Name = Annotated[str, Field(max_length=64)]
+
+
 class JobCreate(BaseModel):
-    log_ids: list[str] | None = Field(None, description="Logs to use; default: all valid logs of the area")
-    eval_log_ids: list[str] | None = Field(
-        None, description="Held-out logs for evaluation (the split is by log). Default: eval_fraction of them")
+    log_ids: list[LogId] | None = Field(None, max_length=MAX_JOB_LOGS,
+                                        description="Logs to use; default: all valid logs of the area")
+    eval_log_ids: list[LogId] | None = Field(
+        None, max_length=MAX_JOB_LOGS,
+        description="Held-out logs for evaluation (the split is by log). Default: eval_fraction of them")
     eval_fraction: float = Field(0.25, gt=0, lt=1)
-    stages: list[str] | None = Field(
-        None, description="A prefix of validate, annotate, extract, train, tune, evaluate, package; default all")
-    models: list[str] | None = Field(
-        None, description="Model names; default every model (those that cannot apply to the area are skipped)")
+    stages: list[Name] | None = Field(
+        None, max_length=16,
+        description="A prefix of validate, annotate, extract, train, tune, evaluate, package; default all")
+    models: list[Name] | None = Field(
+        None, max_length=64,
+        description="Model names; default every model (those that cannot apply to the area are skipped)")
     warm_start_bundle_id: str | None = Field(
-        None, description="A bundle of another area: its learned models seed training here, and the report "
-                          "evaluates it zero-shot on this area's held-out logs")
-    base_areas: list[str] | None = Field(
+        None, max_length=64,
+        description="A bundle of another area: its learned models seed training here, and the report evaluates it "
+                    "zero-shot on this area's held-out logs")
+    base_areas: list[Name] | None = Field(
         None, max_length=8,
         description="Other areas (in the key's scope) whose valid logs join the training set, each read on "
                     "its own area's map: a base bundle, which other areas warm-start from. Evaluation stays "

@@ -33,6 +33,7 @@ class Settings(BaseSettings):
     s3_secret_access_key: str | None = None
 
     max_upload_bytes: int = 4 * 1024**3
+    max_body_bytes: int = 1024 * 1024  # every request body but the log and map uploads (api/body_limit.py)
     # Upload bytes one `fleetcast serve` reads per second, all uploads together (api/services/ingest_limit.py),
     # so streaming bodies leave CPU for status reads; 125 MB/s is what a 1 Gbit/s link carries. Its
     # --api-processes share it evenly; more API hosts add theirs. 0 turns the limit off.
