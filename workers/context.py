@@ -81,7 +81,7 @@ class StageContext:
 
     def drive_log(self, log: LogRef) -> DriveLog:
         with self.blobs.local_copy(log.blob_key) as path:
-            return read_log(path, Topics(**log.topics))
+            return read_log(path, Topics(**log.topics), name=f"log {log.id}")
 
     def area_map(self) -> AreaMap | None:
         """The map version the job was created with, or None when the area had no map then."""

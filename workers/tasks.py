@@ -52,9 +52,10 @@ def validate_log(self: Task, log_id: str) -> None:
             return  # already decided by an earlier delivery
         row = repo.log_by_id(s, log_id)
         blob_key, topics = row.blob_key, dict(row.topics or {})
+        name = f"log {log_id}"  # reasons go to clients: the log's id, never the server's path
     try:
         with get_blob_store().local_copy(blob_key) as path:
-            decoded = read_log(path, Topics(**topics))
+            decoded = read_log(path, Topics(**topics), name=name)
     except (LogRejected, ConfigError) as e:
         _decide(log_id, "rejected", str(e))
         return

@@ -41,24 +41,28 @@ __all__ = ["DEFAULT_LIMITS", "DEFAULT_TOPICS", "LogLimits", "log_stats", "read_l
 
 
 def read_log(
-    path: str | os.PathLike[str], topics: Topics = DEFAULT_TOPICS, limits: LogLimits = DEFAULT_LIMITS
+    path: str | os.PathLike[str], topics: Topics = DEFAULT_TOPICS, limits: LogLimits = DEFAULT_LIMITS,
+    name: str | None = None,
 ) -> DriveLog:
     """Decode and validate the drive log at `path`.
 
     Raises LogRejected when the file breaks the contract or a limit; OSError when it cannot be opened.
+    Errors call the file `name` where given (the service passes the uploader's name or the log id: a
+    reason shown to a client never holds a server path), else its path.
     """
-    file = os.fspath(path)
-    with open(file, "rb") as stream:
+    file = name if name is not None else os.fspath(path)
+    with open(path, "rb") as stream:
         log = _read_fast(stream, file, topics, limits)
-    return log if log is not None else read_reference(file, topics, limits)
+    return log if log is not None else read_reference(path, topics, limits, name=file)
 
 
 def read_reference(
-    path: str | os.PathLike[str], topics: Topics = DEFAULT_TOPICS, limits: LogLimits = DEFAULT_LIMITS
+    path: str | os.PathLike[str], topics: Topics = DEFAULT_TOPICS, limits: LogLimits = DEFAULT_LIMITS,
+    name: str | None = None,
 ) -> DriveLog:
     """The reference pass alone, message by message: read_log's answer whenever the fast pass has none."""
-    file = os.fspath(path)
-    with open(file, "rb") as stream:
+    file = name if name is not None else os.fspath(path)
+    with open(path, "rb") as stream:
         reading = _Reading(file, topics, limits)
         for record in records(stream, file, limits):
             reading.add(record)
