@@ -32,13 +32,16 @@ def safe_next(value: str | None) -> str:
 
 def _same_origin(request: Request) -> None:
     """Fetch metadata first (Sec-Fetch-Site, sent by current browsers whatever the referrer policy);
-    else the Origin header, which under the API's `Referrer-Policy: no-referrer` may be "null"."""
+    else the Origin header, which must be the dashboard's own. "null" is refused: a sandboxed frame or a
+    data: page on any site sends it, so it proves nothing (login CSRF). The dashboard's pages are
+    served with `Referrer-Policy: same-origin`, so a browser without fetch metadata sends the real
+    Origin for its own forms. No Origin at all is no browser's cross-site form."""
     site = request.headers.get("sec-fetch-site")
     origin = request.headers.get("origin")
     if site is not None:
         allowed = site in ("same-origin", "none")
     else:
-        allowed = origin in (None, "null", f"{request.url.scheme}://{request.url.netloc}")
+        allowed = origin in (None, f"{request.url.scheme}://{request.url.netloc}")
     if not allowed:
         raise PageError(403, "Forbidden", "this form can only be posted from the dashboard itself")
 

@@ -58,6 +58,9 @@ def page(request: Request, name: str, viewer: Principal | None, status: int = 20
          headers: dict[str, str] | None = None, **context: Any) -> HTMLResponse:
     response = TEMPLATES.TemplateResponse(request, name, {"viewer": viewer, **context}, status_code=status)
     response.headers["Content-Security-Policy"] = PAGE_CSP
+    # Same-origin requests from a page carry its Origin (the login form's check needs it; under
+    # no-referrer a browser without fetch metadata would send "null"); other sites still get nothing.
+    response.headers["Referrer-Policy"] = "same-origin"
     # Pages show live state and what one key may see: never from a shared cache.
     response.headers["Cache-Control"] = "no-store"
     for k, v in (headers or {}).items():

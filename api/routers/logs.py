@@ -21,6 +21,7 @@ from api.schemas import LogPublic
 from api.services.ingest_limit import ingest_limiter
 from api.services.logs import register_log
 from api.services.uploads import spool_upload
+from core.logs.validate import printable
 from storage import repositories as repo
 from storage import scoped
 from storage.db import session_scope
@@ -28,6 +29,7 @@ from storage.models import DriveLogRecord
 from storage.settings import Settings
 
 router = APIRouter(prefix="/v1/areas/{area}/logs", tags=["logs"])
+MAX_FILENAME_CHARS = 255
 
 
 @router.post("", response_model=LogPublic, status_code=201,
@@ -36,7 +38,7 @@ router = APIRouter(prefix="/v1/areas/{area}/logs", tags=["logs"])
              openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}, "required": True}})
 async def upload_log(
     area: str, request: Request, response: Response, credentials: CredentialsDep, settings: SettingsDep,
-    filename: Annotated[str, Query(max_length=255)] = "",
+    filename: Annotated[str, Query(max_length=MAX_FILENAME_CHARS)] = "",
     obstacles_topic: Annotated[str | None, Query(max_length=255)] = None,
     pose_topic: Annotated[str | None, Query(max_length=255)] = None,
     plan_topic: Annotated[str | None, Query(max_length=255)] = None,
@@ -48,6 +50,9 @@ async def upload_log(
     # The key is checked in the same thread hop as the area, and no database session stays open while
     # the body streams: five long uploads must not hold five pooled connections that polls wait for.
     area_id, topics = await run_in_threadpool(_area_and_topics, credentials, settings, area)
+    if filename and not printable(filename, MAX_FILENAME_CHARS):
+        raise ApiError(422, "invalid_filename", "filename must be printable text: no control or format characters "
+                                                "(newlines, NUL, ESC, bidirectional overrides)")
     if content_length is not None and content_length > settings.max_upload_bytes:
         raise ApiError(413, "too_large", f"upload of {content_length} bytes exceeds the maximum of "
                                          f"{settings.max_upload_bytes} bytes")

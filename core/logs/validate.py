@@ -81,11 +81,15 @@ def _check_finite(obj: object, names: tuple[str, ...], prefix: str) -> None:
 MAX_TRACK_ID_CHARS = 256
 
 
+def printable(text: str, max_chars: int) -> bool:
+    """Non-empty, at most `max_chars`, and printable: any script or emoji, but no control or format
+    characters (NUL, newlines, ESC, bidirectional overrides), which would corrupt every listing, log
+    line and file that shows the text. The rule for every name a client gives: track ids, filenames."""
+    return 0 < len(text) <= max_chars and text.isprintable()
+
+
 def valid_track_id(track_id: str) -> bool:
-    """Non-empty, at most MAX_TRACK_ID_CHARS, and printable: any script or emoji, but no control or
-    format characters (NUL, newlines, bidirectional overrides), which would corrupt every listing,
-    log line and file that shows the id."""
-    return 0 < len(track_id) <= MAX_TRACK_ID_CHARS and track_id.isprintable()
+    return printable(track_id, MAX_TRACK_ID_CHARS)
 
 
 def check_obstacle(obstacle: Obstacle, prefix: str) -> None:

@@ -56,3 +56,13 @@ def test_a_failed_statement_never_carries_its_values(app_client):
         conn.execute(text("SELECT :secret FROM no_such_table"), {"secret": "fc_secret_value"})
     assert "fc_secret_value" not in str(failed.value)
     assert "no_such_table" in str(failed.value)
+
+
+def test_upload_filenames_follow_the_track_id_rule(app_client, keys, areas):
+    for bad in ("a\r\nb.mcap", "nul\x00.mcap", "esc\x1b[31m.mcap", "evil\u202egpj.mcap"):
+        r = app_client.post("/v1/areas/alpha/logs", params={"filename": bad}, headers=auth(keys["uploader"]),
+                            content=b"x")
+        assert r.status_code == 422 and r.json()["error"] == "invalid_filename", (bad, r.text)
+    r = app_client.post("/v1/areas/alpha/logs", params={"filename": "fahrt 日本 ✓.mcap"},
+                        headers=auth(keys["uploader"]), content=b"not an mcap, rejected later")
+    assert r.status_code == 201 and r.json()["filename"] == "fahrt 日本 ✓.mcap"

@@ -128,12 +128,20 @@ def test_failed_logins_count_against_the_api_limit_for_that_address(dash_app, wo
 
 def test_forms_posted_from_another_origin_and_foreign_redirects_are_refused(dash_app, world):
     client = browser_for(dash_app.app, next(_addresses))
-    for headers in ({"Origin": "https://evil.example"}, {"Sec-Fetch-Site": "cross-site", "Origin": "null"}):
+    # "null" without fetch metadata is what a sandboxed frame on any site sends: refused (login CSRF).
+    for headers in ({"Origin": "https://evil.example"}, {"Sec-Fetch-Site": "cross-site", "Origin": "null"},
+                    {"Origin": "null"}):
         r = client.post("/dashboard/login", data={"key": world.keys["admin"]}, headers=headers, follow_redirects=False)
         assert r.status_code == 403 and "set-cookie" not in r.headers, headers
     # A browser's own form: fetch metadata says same-origin, and under no-referrer its Origin is "null".
     r = client.post("/dashboard/login", data={"key": world.keys["admin"]}, follow_redirects=False,
                     headers={"Sec-Fetch-Site": "same-origin", "Origin": "null"})
+    assert r.status_code == 303
+    # Without fetch metadata, the dashboard's own Origin (its pages send it: Referrer-Policy same-origin).
+    form = client.get("/dashboard/login")
+    assert form.headers["referrer-policy"] == "same-origin"
+    r = client.post("/dashboard/login", data={"key": world.keys["admin"]}, follow_redirects=False,
+                    headers={"Origin": str(client.base_url).rstrip("/")})
     assert r.status_code == 303
     for target in ("https://evil.example/", "//evil.example/dashboard", "/v1/areas"):
         r = login(client, world.keys["admin"], target)
