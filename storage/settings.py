@@ -41,6 +41,9 @@ class Settings(BaseSettings):
     # Invalid API keys one client address may send per minute before its keyed requests get 429
     # (api/auth_limits.py); 0 turns the limit off.
     auth_failures_per_minute: int = 20
+    # Addresses (or CIDRs, comma-separated) of the reverse proxies whose X-Forwarded-For is believed.
+    # Empty: none is, and every caller is the address it connects from (docs/api.md, "Security").
+    trusted_proxies: str = ""
     upload_chunk_bytes: int = 1024 * 1024
     # Queue the `train` stage goes to; `gpu` once GPU workers run (docker-compose profile `gpu`).
     train_queue: Literal["cpu", "gpu"] = "cpu"

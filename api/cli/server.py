@@ -116,8 +116,11 @@ def serve(
         configure_logging(settings.log_format)
         os.environ.update(ingest_share_env(settings.ingest_mb_per_s, api_processes))
         # log_config=None keeps the handler above: uvicorn's own loggers propagate to it.
+        # X-Forwarded-For only from the configured proxies: uvicorn's default believes 127.0.0.1, so
+        # anything on the host could pick the address the failed-auth limiter counts.
+        proxies = [p.strip() for p in settings.trusted_proxies.split(",") if p.strip()]
         uvicorn.run("api.app:app", host=host, port=port, log_level="warning", log_config=None,
-                    workers=api_processes)
+                    workers=api_processes, proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None)
     finally:
         reaper.stop()
         if proc is not None:

@@ -1,10 +1,11 @@
 """Stopping `fleetcast serve` stops its embedded worker too: no orphaned worker keeps running. Its
-SQLite files are the owner's alone."""
+SQLite files are the owner's alone. X-Forwarded-For is believed only from configured proxies."""
 
 import os
 import signal
 import subprocess
 
+import httpx
 import pytest
 
 from tests.support import free_port, start_service, wait_for, wait_http_ready
@@ -40,6 +41,26 @@ def test_the_embedded_worker_stops_with_serve(tmp_path, sig):
         os.kill(proc.pid, sig)  # the serve process alone, not its process group
         proc.wait(timeout=60)
         wait_for(lambda: not any(_alive(w) for w in workers), 60, "the worker to exit")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("trusted", ["", "127.0.0.1"])
+def test_forwarded_addresses_count_only_from_trusted_proxies(tmp_path, trusted):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
+    env.update({"FLEETCAST_HOME_DIR": str(tmp_path / "home"), "FLEETCAST_AUTH_FAILURES_PER_MINUTE": "3",
+                "FLEETCAST_TRUSTED_PROXIES": trusted})
+    port = free_port()
+    proc = start_service(env, port, tmp_path / "serve.log")
+    try:
+        url = f"http://127.0.0.1:{port}"
+        wait_http_ready(url, proc, tmp_path / "serve.log")
+        # Each request forges a new address. Untrusted, they are all this client: the 4th is limited.
+        codes = [httpx.get(f"{url}/v1/areas", headers={"Authorization": "Bearer fc_wrong",
+                                                       "X-Forwarded-For": f"203.0.113.{i}"}).status_code
+                 for i in range(5)]
+        assert codes == ([401] * 5 if trusted else [401, 401, 401, 429, 429]), codes
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
