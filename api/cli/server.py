@@ -80,6 +80,8 @@ def serve(
     """Start the API (and an embedded worker). Prints the URL and, on first start, the admin key."""
     import uvicorn
 
+    from api.http_limits import BoundedHttpToolsProtocol
+
     settings = get_settings()
     token = prepare_service(migrate=migrate, owns_workers=worker and settings.is_embedded)
     url = f"http://{host}:{port}"
@@ -120,7 +122,8 @@ def serve(
         # anything on the host could pick the address the failed-auth limiter counts.
         proxies = [p.strip() for p in settings.trusted_proxies.split(",") if p.strip()]
         uvicorn.run("api.app:app", host=host, port=port, log_level="warning", log_config=None,
-                    workers=api_processes, proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None)
+                    workers=api_processes, proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None,
+                    http=BoundedHttpToolsProtocol)
     finally:
         reaper.stop()
         if proc is not None:

@@ -64,3 +64,25 @@ def test_forwarded_addresses_count_only_from_trusted_proxies(tmp_path, trusted):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_request_heads_are_bounded(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
+    env["FLEETCAST_HOME_DIR"] = str(tmp_path / "home")
+    port = free_port()
+    proc = start_service(env, port, tmp_path / "serve.log")
+    try:
+        url = f"http://127.0.0.1:{port}"
+        wait_http_ready(url, proc, tmp_path / "serve.log")
+        with httpx.Client(base_url=url) as client:
+            # Many ordinary requests on one kept-alive connection, each with a few dozen headers.
+            for _ in range(3):
+                assert client.get("/healthz", headers={f"x-h{i}": "v" for i in range(40)}).status_code == 200
+        too_many = httpx.get(f"{url}/healthz", headers={f"x-h{i}": "v" for i in range(150)})
+        assert too_many.status_code == 431 and "100 headers" in too_many.text
+        too_big = httpx.get(f"{url}/healthz", headers={"x-big": "a" * (1024 * 1024)})
+        assert too_big.status_code == 431
+        assert httpx.get(f"{url}/healthz").status_code == 200
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
