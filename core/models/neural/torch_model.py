@@ -19,7 +19,7 @@ from core.models.neural.training import BatchedDataset, Checkpointer, Progress, 
 # Config fields that do not change the network's shape (a warm start may differ in them): training's,
 # and the losses'.
 _NOT_ARCHITECTURE = {f.name for f in dataclasses.fields(TrainingConfig)} | {
-    "init_weights", "loss", "mode_loss_weight", "top_loss_weight", "central_loss_weight"}
+    "init_weights", "loss", "mode_loss_weight", "top_loss_weight", "central_loss_weight", "mirror"}
 
 
 class TorchModel(PredictionModel):

@@ -19,6 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from core.errors import ConfigError
@@ -159,6 +160,16 @@ def to_device(batch: Mapping[str, torch.Tensor], device: torch.device, channels_
     return out
 
 
+WARM_UP = 0.15  # of the one-cycle schedule: the rate rises to its peak, then anneals to near zero
+
+
+def patience_from(epochs: int) -> float:
+    """The epoch after which stale epochs count: half-way down the anneal. Earlier, a model whose
+    validation loss rises at the peak rate (the LSTM's does) stopped before the rate ever fell, kept its
+    first epoch's weights, and never had the low-rate epochs where one-cycle training gains most."""
+    return epochs * (WARM_UP + (1.0 - WARM_UP) / 2)
+
+
 def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn: LossFn, cfg: TrainingConfig,
         progress: Progress | None = None, channels_last: bool = False,
         initial_state: dict[str, torch.Tensor] | None = None, checkpoint: Checkpointer | None = None) -> FitResult:
@@ -185,7 +196,14 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
     steps_per_epoch = max(1, math.ceil(len(sampler) / cfg.batch_size))
     opt = torch.optim.AdamW(module.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.learning_rate, total_steps=cfg.epochs * steps_per_epoch,
-                                                pct_start=0.15)
+                                                pct_start=WARM_UP)
+    # The weights validated, kept and shipped: an exponential average over about `average_epochs` epochs
+    # where set. One epoch's weights rank the modes differently from the next; the average does not.
+    ema = None
+    if cfg.average_epochs > 0:
+        decay = max(0.0, 1.0 - 1.0 / (cfg.average_epochs * steps_per_epoch))
+        ema = AveragedModel(module, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
+    scored = module if ema is None else ema.module
     autocast = device.type == "cuda" and cfg.bf16
     result = FitResult(state_dict={}, device=device.type, samples=len(train_idx), validation_samples=len(val_idx))
     best = math.inf
@@ -198,6 +216,10 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
     if saved is not None:
         state = torch.load(io.BytesIO(saved), map_location=device, weights_only=False)
         module.load_state_dict(state["module"])
+        if ema is not None:
+            ema.load_state_dict(state["average"])
+        # The CPU generator too: a loss that draws (the scene model's mirroring) draws on where it was.
+        torch.set_rng_state(state["rng"])
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])
         best, stale, trained, train_seconds = state["best"], state["stale"], state["trained"], state["train_seconds"]
@@ -223,6 +245,8 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
                 nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip)
             opt.step()
             sched.step()
+            if ema is not None:
+                ema.update_parameters(module)
             total += float(loss.detach()) * n
             count += n
             trained += n
@@ -232,7 +256,7 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
                                 "train_loss": round(total / max(count, 1), 5)})
         train_seconds += time.perf_counter() - t_epoch
         train_loss = total / max(count, 1)
-        val_loss = evaluate_loss(module, val_loader, loss_fn, device, autocast, channels_last) if val_loader else None
+        val_loss = evaluate_loss(scored, val_loader, loss_fn, device, autocast, channels_last) if val_loader else None
         record = {"epoch": epoch + 1, "train_loss": round(train_loss, 6),
                   "val_loss": None if val_loss is None else round(val_loss, 6),
                   "lr": round(sched.get_last_lr()[0], 8)}
@@ -247,14 +271,15 @@ def fit(module: nn.Module, dataset: BatchedDataset, groups: np.ndarray, loss_fn:
             best, stale = score, 0
             result.best_epoch = epoch + 1
             result.best_val_loss = val_loss
-            result.state_dict = {k: v.detach().to("cpu").clone() for k, v in module.state_dict().items()}
-        else:
+            result.state_dict = {k: v.detach().to("cpu").clone() for k, v in scored.state_dict().items()}
+        elif epoch + 1 > patience_from(cfg.epochs):
             stale += 1
             if stale >= cfg.patience:
                 result.stopped_early = True
         if checkpoint is not None:
             buf = io.BytesIO()
             torch.save({"epoch": epoch, "module": module.state_dict(), "optimizer": opt.state_dict(),
+                        "average": None if ema is None else ema.state_dict(), "rng": torch.get_rng_state(),
                         "scheduler": sched.state_dict(), "best": best, "stale": stale, "trained": trained,
                         "train_seconds": train_seconds, "history": result.history, "best_epoch": result.best_epoch,
                         "best_val_loss": result.best_val_loss, "best_state": result.state_dict,

@@ -22,6 +22,7 @@ class TrainingConfig:
     max_train_samples: int = 0  # 0: all; else a seeded random subset per epoch (bounds CPU time)
     max_validation_samples: int = 2000  # a fixed seeded subset of the held-out logs; 0: all
     grad_clip: float = 1.0
+    average_epochs: float = 0.0  # > 0: validate and keep an exponential average of the weights over ~this many
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
     loader_workers: int = -1  # -1: none on the CPU, min(8, cores - 1) on CUDA (rasters render there)
@@ -38,6 +39,7 @@ class TrainingConfig:
         number(s, "max_train_samples", self.max_train_samples, 0, 10**9, integer=True)
         number(s, "max_validation_samples", self.max_validation_samples, 0, 10**9, integer=True)
         number(s, "grad_clip", self.grad_clip, 0.0, 1e6)
+        number(s, "average_epochs", self.average_epochs, 0.0, 1000.0)
         number(s, "seed", self.seed, 0, 2**31 - 1, integer=True)
         number(s, "loader_workers", self.loader_workers, -1, 64, integer=True)
         if self.device not in ("auto", "cpu", "cuda"):

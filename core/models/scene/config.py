@@ -26,9 +26,11 @@ class SceneConfig(TrainingConfig):
     mode_loss_weight: float = 0.5  # cross-entropy on the winning mode, beside its regression
     top_loss_weight: float = 0.1  # regression of the most probable mode as well (net.multimodal_loss)
     central_loss_weight: float = 1.0  # regression of mode 0 on every sample (net.multimodal_loss)
+    mirror: float = 0.5  # share of training samples mirrored left to right (augmentation)
     batch_size: int = 256  # the 2-core CPU's best throughput (docs/models.md)
-    epochs: int = 40
+    epochs: int = 15  # the whole one-cycle schedule: patience counts only in its second half (training.py)
     patience: int = 10  # the winner-takes-all validation loss is noisy from epoch to epoch
+    average_epochs: float = 2.0  # validate and keep the weights' average over ~2 epochs (training.py)
 
     def __post_init__(self) -> None:
         TrainingConfig.__post_init__(self)
@@ -45,6 +47,7 @@ class SceneConfig(TrainingConfig):
         number(s, "lane_radius_m", self.lane_radius_m, 1.0, 500.0)
         number(s, "lane_points", self.lane_points, 2, 64, integer=True)
         number(s, "lane_piece_m", self.lane_piece_m, 1.0, 200.0)
+        number(s, "mirror", self.mirror, 0.0, 1.0)
         number(s, "mode_loss_weight", self.mode_loss_weight, 0.0, 100.0)
         number(s, "top_loss_weight", self.top_loss_weight, 0.0, 100.0)
         number(s, "central_loss_weight", self.central_loss_weight, 0.0, 100.0)

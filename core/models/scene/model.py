@@ -65,6 +65,29 @@ def rows_of(data: TrainingData, config: SceneConfig) -> SceneRows:
     return rows.take(back)
 
 
+def _flip(x: torch.Tensor, rows: torch.Tensor, channels: tuple[str, ...], negate: tuple[str, ...],
+          swap: tuple[str, str] | None = None) -> torch.Tensor:
+    sign = torch.ones(len(channels))
+    sign[[channels.index(c) for c in negate]] = -1.0
+    order = list(range(len(channels)))
+    if swap is not None:
+        a, b = channels.index(swap[0]), channels.index(swap[1])
+        order[a], order[b] = b, a
+    flipped = x[..., order] * sign
+    return torch.where(rows.view((-1,) + (1,) * (x.dim() - 1)), flipped, x)
+
+
+def mirror_batch(batch: dict[str, torch.Tensor], rows: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The batch with `rows` mirrored left to right in the target's frame (y → −y): the scene of a car
+    driving the mirror image of the road. Lane relations swap left and right; everything else keeps."""
+    out = dict(batch)
+    out["history"] = _flip(batch["history"], rows, HISTORY_CHANNELS, ("rel_y", "sin_rel_heading"))
+    out["agents"] = _flip(batch["agents"], rows, AGENT_CHANNELS, ("rel_y", "sin_rel_heading"))
+    out["lanes"] = _flip(batch["lanes"], rows, LANE_CHANNELS, ("rel_y", "dir_y"), ("left", "right"))
+    out["target"] = _flip(batch["target"], rows, ("x", "y"), ("y",))
+    return out
+
+
 class SceneDataset(BatchedDataset):
     def __init__(self, rows: SceneRows, target: np.ndarray, valid: np.ndarray) -> None:
         self.rows, self.target, self.valid = rows, target, valid
@@ -95,6 +118,8 @@ class SceneModel(TorchModel):
                             c.step_s)
 
     def loss(self, net: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, int]:
+        if net.training and self.config.mirror > 0:
+            batch = mirror_batch(batch, torch.rand(batch["history"].shape[0]) < self.config.mirror)
         modes, logits = net(*(batch[k] for k in INPUT_NAMES))
         c = self.config
         return (multimodal_loss(modes, logits, batch["target"], batch["valid"], c.mode_loss_weight, c.top_loss_weight,

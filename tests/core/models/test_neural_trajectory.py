@@ -12,6 +12,8 @@ from core.evaluation.metrics import horizon_metrics
 from core.models.constant_velocity import ConstantVelocityModel
 from core.models.lstm.model import LSTMModel, SemanticLSTMModel, SemanticLSTMUncertaintyModel
 from core.models.neural import onnx_export
+from core.models.neural.training import BatchedDataset, fit, patience_from
+from core.models.neural.training_config import TrainingConfig
 from core.models.onnx_session import run_onnx
 from tests.core.models.neural_data import arc_rows
 
@@ -109,14 +111,13 @@ class _MemoryCheckpoint:
         self.data, self.saves = data, self.saves + 1
 
 
-def test_interrupted_fit_resumes_from_its_checkpoint_to_the_same_weights():
-    data = arc_rows(96, seed=5)
-    cfg = {**FAST, "epochs": 3, "batch_size": 32}
-    straight = LSTMModel.from_overrides(cfg)
+def assert_resumes_to_the_same_weights(cls, cfg: dict, data) -> None:  # noqa: ANN001
+    """An interrupted fit, resumed from its checkpoint, ends with the uninterrupted fit's weights."""
+    straight = cls.from_overrides(cfg)
     straight.fit(data)
 
     ckpt = _MemoryCheckpoint()
-    crashing = LSTMModel.from_overrides(cfg)
+    crashing = cls.from_overrides(cfg)
     crashing.checkpoint = ckpt
 
     def crash(_fraction, counters):
@@ -128,9 +129,36 @@ def test_interrupted_fit_resumes_from_its_checkpoint_to_the_same_weights():
         crashing.fit(data)
     assert ckpt.saves == 2  # epochs 1 and 2 finished
 
-    resumed = LSTMModel.from_overrides(cfg)
+    resumed = cls.from_overrides(cfg)
     resumed.checkpoint = ckpt
     report = resumed.fit(data)
     assert [h["epoch"] for h in report["history"]] == [1, 2, 3] and ckpt.saves == 3
     for (k, a), (_, b) in zip(straight.net.state_dict().items(), resumed.net.state_dict().items(), strict=True):
         assert torch.equal(a, b), k
+
+
+def test_interrupted_fit_resumes_from_its_checkpoint_to_the_same_weights():
+    assert_resumes_to_the_same_weights(LSTMModel, {**FAST, "epochs": 3, "batch_size": 32}, arc_rows(96, seed=5))
+
+
+class _Flat(BatchedDataset):
+    def __len__(self) -> int:
+        return 64
+
+    def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
+        return {"x": torch.ones(len(indices), 1)}
+
+
+def test_patience_waits_for_the_learning_rate_to_come_down():
+    # A validation loss that never improves after epoch 1: patience 1 used to stop at epoch 2, at the
+    # schedule's peak rate; stale epochs now count from half-way down the anneal.
+    net = torch.nn.Linear(1, 1)
+
+    def flat_loss(module, batch):  # noqa: ANN001, ANN202
+        return module(batch["x"]).sum() * 0.0 + 1.0, len(batch["x"])
+
+    groups = np.repeat(np.arange(4), 16)
+    cfg = TrainingConfig(epochs=10, patience=1, batch_size=16, validation_fraction=0.25)
+    result = fit(net, _Flat(), groups, flat_loss, cfg)
+    assert patience_from(10) == 5.75
+    assert result.stopped_early and len(result.history) == 6 and result.best_epoch == 1  # epoch 6 > 5.75

@@ -132,6 +132,37 @@ def test_an_untrained_scene_model_predicts_constant_velocity_and_training_beats_
     assert (np.diff(after.probabilities, axis=1) <= 1e-12).all()
 
 
+def test_mirroring_flips_the_chosen_rows_left_to_right_and_twice_is_none():
+    import torch
+
+    from core.models.scene.model import mirror_batch
+
+    g = torch.Generator().manual_seed(0)
+    batch = {"history": torch.randn(3, 5, 6, generator=g),
+             "agents": torch.randn(3, 2, 5, len(AGENT_CHANNELS), generator=g),
+             "lanes": torch.randn(3, 4, 3, len(LANE_CHANNELS), generator=g),
+             "target": torch.randn(3, 7, 2, generator=g)}
+    rows = torch.tensor([True, False, True])
+    once = mirror_batch(batch, rows)
+    y, left, right = LANE_CHANNELS.index("rel_y"), LANE_CHANNELS.index("left"), LANE_CHANNELS.index("right")
+    assert torch.equal(once["lanes"][0, ..., y], -batch["lanes"][0, ..., y])
+    assert torch.equal(once["lanes"][0, ..., left], batch["lanes"][0, ..., right])
+    assert torch.equal(once["target"][2, :, 1], -batch["target"][2, :, 1])
+    assert torch.equal(once["target"][2, :, 0], batch["target"][2, :, 0])
+    for k in batch:
+        assert torch.equal(once[k][1], batch[k][1]), k  # an unchosen row is untouched
+        assert torch.equal(mirror_batch(once, rows)[k], batch[k]), k
+
+
+def test_an_interrupted_scene_fit_with_mirroring_and_averaging_resumes_to_the_same_weights():
+    from core.models.scene.model import SceneModel
+    from tests.core.models.test_neural_trajectory import assert_resumes_to_the_same_weights
+
+    cfg = {"hidden": 16, "heads": 2, "layers": 1, "agents": 2, "lanes": 4, "lane_points": 4, "steps": 20,
+           "batch_size": 32, "epochs": 3, "mirror": 0.5, "average_epochs": 1.0}
+    assert_resumes_to_the_same_weights(SceneModel, cfg, _framed(arc_rows(n=96, future=20)))
+
+
 def test_scene_onnx_graph_matches_torch():
     from core.models.onnx_session import run_onnx
     from core.models.scene.inputs import map_polylines
