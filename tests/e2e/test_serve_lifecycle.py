@@ -83,6 +83,9 @@ def test_request_heads_are_bounded(tmp_path):
         too_big = httpx.get(f"{url}/healthz", headers={"x-big": "a" * (1024 * 1024)})
         assert too_big.status_code == 431
         assert httpx.get(f"{url}/healthz").status_code == 200
+        # A body, however large, is no part of the head: the upload route answers (here: no key).
+        upload = httpx.post(f"{url}/v1/areas/none/logs", content=b"x" * (3 * 1024 * 1024))
+        assert upload.status_code == 401, upload.text
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
