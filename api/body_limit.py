@@ -16,6 +16,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from api.deps import Credentials, authenticate_request, presented_key
 from api.errors import ApiError
 from storage.db import session_scope
 from storage.settings import get_settings
@@ -46,15 +47,10 @@ async def _answer(send: Send, status: int, error: str, message: str, extra: list
 
 def _check_key(scope: Scope) -> None:
     """Raises the 401 / 429 the route's own dependency would (api/deps.py), before the body is read."""
-    from api.deps import Credentials, authenticate_request
-
-    auth = _header(scope, b"authorization") or ""
-    token = _header(scope, b"x-api-key")
-    if auth.lower().startswith("bearer "):
-        token = auth[7:].strip()
+    token = presented_key(_header(scope, b"authorization"), _header(scope, b"x-api-key"))
     client = scope.get("client")
     with session_scope() as session:
-        authenticate_request(session, get_settings(), Credentials(token or None, client[0] if client else "unknown"))
+        authenticate_request(session, get_settings(), Credentials(token, client[0] if client else "unknown"))
 
 
 class BodyLimit:

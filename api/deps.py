@@ -65,10 +65,15 @@ async def get_credentials(
     x_api_key: Annotated[str | None, Header()] = None,
 ) -> Credentials:
     # async: reading headers needs no thread, and hot paths authenticate inside their own one hop.
+    return Credentials(presented_key(authorization, x_api_key), request.client.host if request.client else "unknown")
+
+
+def presented_key(authorization: str | None, x_api_key: str | None) -> str | None:
+    """The key a request presents: `Authorization: Bearer <key>`, else `X-Api-Key`."""
     token = x_api_key
     if authorization and authorization.lower().startswith("bearer "):
         token = authorization[7:].strip()
-    return Credentials(token or None, request.client.host if request.client else "unknown")
+    return token or None
 
 
 CredentialsDep = Annotated[Credentials, Depends(get_credentials)]
