@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 
@@ -22,7 +23,9 @@ class FleetcastError(Exception):
         return f"{self.message} ({loc})"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"error": self.kind, "message": str(self), "where": self.where}
+        # JSON has no NaN or infinity: a bad input's own value (width_m=inf) is shown as text.
+        where = {k: repr(v) if isinstance(v, float) and not math.isfinite(v) else v for k, v in self.where.items()}
+        return {"error": self.kind, "message": str(self), "where": where}
 
 
 class LogRejected(FleetcastError):

@@ -7,6 +7,7 @@ go through Python's shortest round-tripping repr, and lanes, junctions and cross
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from functools import cache
 from importlib import resources
@@ -74,6 +75,15 @@ def dump_lane_graph_json(graph: LaneGraph) -> bytes:
     return (json.dumps(doc, allow_nan=False, separators=(",", ":")) + "\n").encode("utf-8")
 
 
+MAX_INT_CHARS = 32  # far beyond any coordinate's digits
+
+
+def _int_or_inf(literal: str) -> int | float:
+    """A JSON integer; one of hundreds of digits becomes inf, which validation refuses with the element
+    it is in (as it does NaN and 1e400), where float() of it would fail deep inside the parse."""
+    return int(literal) if len(literal) <= MAX_INT_CHARS else math.inf
+
+
 def _load_json(data: bytes) -> dict[str, Any]:
     try:
         # utf-8-sig: editors on Windows prepend a byte-order mark that json.loads rejects.
@@ -81,7 +91,7 @@ def _load_json(data: bytes) -> dict[str, Any]:
     except UnicodeDecodeError as exc:
         raise MapImportError("map is not UTF-8 text", byte_offset=exc.start) from exc
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_int=_int_or_inf)
     except json.JSONDecodeError as exc:
         raise MapImportError(f"map is not valid JSON: {exc.msg}", line=exc.lineno, column=exc.colno) from exc
     except RecursionError:

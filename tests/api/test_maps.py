@@ -40,6 +40,12 @@ def test_bad_map_names_the_offending_element_and_adds_no_version(app_client, key
     assert "zzz" in r.json()["message"] and r.json()["where"].get("lane") == "a"
     r = app_client.put("/v1/areas/alpha/map", headers=h, content=b"not a map at all")
     assert r.status_code == 422 and "not recognised" in r.json()["message"]
+    # Numbers no map holds: 400 digits, an overflowing exponent, NaN. 422, never a server error.
+    for literal in ("9" * 400, "1e400", "NaN", "-Infinity"):
+        text = json.dumps(SIMPLE_MAP).replace("3.5", literal, 1)
+        r = app_client.put("/v1/areas/alpha/map", headers=h, content=text)
+        assert r.status_code == 422 and r.json()["where"].get("lane") == "a", (literal[:10], r.text[:200])
+        assert "width_m" in r.json()["message"]
     assert app_client.get("/v1/areas/alpha/maps", headers=h).json() == before
 
 
