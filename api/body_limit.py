@@ -13,6 +13,7 @@ import json
 import re
 
 from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import Headers
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -30,13 +31,6 @@ def _is_upload(method: str, path: str) -> bool:
     return any(method == m and rx.match(path) for m, rx in UPLOADS)
 
 
-def _header(scope: Scope, name: bytes) -> str | None:
-    for k, v in scope.get("headers", []):
-        if k.lower() == name:
-            return v.decode("latin-1")
-    return None
-
-
 async def _answer(send: Send, status: int, error: str, message: str, extra: list | None = None) -> None:
     body = json.dumps({"error": error, "message": message}).encode()
     await send({"type": "http.response.start", "status": status,
@@ -47,7 +41,8 @@ async def _answer(send: Send, status: int, error: str, message: str, extra: list
 
 def _check_key(scope: Scope) -> None:
     """Raises the 401 / 429 the route's own dependency would (api/deps.py), before the body is read."""
-    token = presented_key(_header(scope, b"authorization"), _header(scope, b"x-api-key"))
+    headers = Headers(scope=scope)
+    token = presented_key(headers.get("authorization"), headers.get("x-api-key"))
     client = scope.get("client")
     with session_scope() as session:
         authenticate_request(session, get_settings(), Credentials(token, client[0] if client else "unknown"))
@@ -63,7 +58,7 @@ class BodyLimit:
             await self.app(scope, receive, send)
             return
         limit = get_settings().max_body_bytes
-        declared = _header(scope, b"content-length")
+        declared = Headers(scope=scope).get("content-length")
         if declared is not None and declared.isdigit() and int(declared) > limit:
             await _answer(send, 413, "too_large", f"request body of {declared} bytes exceeds the maximum of {limit} "
                                                   "bytes")

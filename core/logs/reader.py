@@ -47,8 +47,8 @@ def read_log(
     """Decode and validate the drive log at `path`.
 
     Raises LogRejected when the file breaks the contract or a limit; OSError when it cannot be opened.
-    Errors call the file `name` where given (the service passes the uploader's name or the log id: a
-    reason shown to a client never holds a server path), else its path.
+    Errors call the file `name` where given (the service passes "log <id>": a reason shown to a client
+    never holds a server path), else its path.
     """
     file = name if name is not None else os.fspath(path)
     with open(path, "rb") as stream:
