@@ -52,9 +52,11 @@ class MapVersionPublic(BaseModel):
     model_config = ConfigDict(from_attributes=True)
     id: str
     version: int
-    source_format: str
+    status: Literal["received", "validating", "valid", "rejected"]
+    reason: str | None
+    source_format: str | None  # detected by validation when the upload did not name it
     sha256: str
-    summary: dict[str, Any]
+    summary: dict[str, Any]  # counts and extent; empty until the version is valid
     created_at: datetime
 
 

@@ -24,6 +24,11 @@ def log_blob(area_id: str, sha256: str) -> str:
     return f"logs/{area_id}/{sha256}.mcap"
 
 
+def map_source_blob(area_id: str, sha256: str) -> str:
+    """A map upload as it was sent, before validation."""
+    return f"maps/{area_id}/source/{sha256}"
+
+
 def map_blob(area_id: str, normalised: bytes) -> str:
     return f"maps/{area_id}/{hashlib.sha256(normalised).hexdigest()}.json"
 

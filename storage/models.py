@@ -42,9 +42,15 @@ class MapVersion(Base):
     id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
     area_id: Mapped[str] = mapped_column(ForeignKey("areas.id"), index=True)
     version: Mapped[int] = mapped_column(Integer)
-    source_format: Mapped[str] = mapped_column(String(32))
+    # The format asked for at upload, or the one detected by validation; None until it is detected.
+    source_format: Mapped[str | None] = mapped_column(String(32), default=None)
     sha256: Mapped[str] = mapped_column(String(64))
-    blob_key: Mapped[str] = mapped_column(String(512))  # the lane graph, normalised to the JSON format
+    # received → validating → valid | rejected (with the reason), as logs are: maps are parsed in a worker.
+    status: Mapped[str] = mapped_column(String(16), default="received")
+    reason: Mapped[str | None] = mapped_column(Text, default=None)
+    source_key: Mapped[str | None] = mapped_column(String(512), default=None)  # the upload as it was sent
+    # The lane graph normalised to the JSON format; set once the version is valid.
+    blob_key: Mapped[str | None] = mapped_column(String(512), default=None)
     summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 

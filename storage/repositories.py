@@ -33,9 +33,28 @@ def area_by_id(session: Session, area_id: str) -> Area | None:
 
 # Maps
 def latest_map(session: Session, area_id: str) -> MapVersion | None:
+    """The newest valid version: the one jobs run on."""
+    return session.scalar(select(MapVersion).where(MapVersion.area_id == area_id, MapVersion.status == "valid")
+                          .order_by(MapVersion.version.desc()).limit(1))
+
+
+def newest_map_version(session: Session, area_id: str) -> MapVersion | None:
+    """The newest version whatever its status: received, validating, valid or rejected."""
     return session.scalar(
         select(MapVersion).where(MapVersion.area_id == area_id).order_by(MapVersion.version.desc()).limit(1)
     )
+
+
+def map_by_id(session: Session, map_id: str) -> MapVersion | None:
+    return session.get(MapVersion, map_id)
+
+
+def claim_map_validation(session: Session, map_id: str) -> bool:
+    """Move a map version to `validating` unless it is already decided; redelivered tasks may re-claim."""
+    res = session.execute(update(MapVersion).where(MapVersion.id == map_id,
+                                                   MapVersion.status.in_(("received", "validating")))
+                          .values(status="validating"))
+    return res.rowcount == 1
 
 
 def map_versions(session: Session, area_id: str) -> list[MapVersion]:

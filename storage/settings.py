@@ -45,6 +45,11 @@ class Settings(BaseSettings):
     # Empty: none is, and every caller is the address it connects from (docs/api.md, "Security").
     trusted_proxies: str = ""
     upload_chunk_bytes: int = 1024 * 1024
+    # A map is parsed in a child process of the worker under these caps (workers/map_parse.py): address
+    # space (Python and numpy take about 0.5 GiB of it) and wall time. The element limits of
+    # docs/map-format.md keep every valid map well inside both.
+    map_parse_memory_mib: int = Field(3072, ge=512)
+    map_parse_timeout_s: float = Field(300.0, gt=0)
     # Queue the `train` stage goes to; `gpu` once GPU workers run (docker-compose profile `gpu`).
     train_queue: Literal["cpu", "gpu"] = "cpu"
     # Stage limits: soft below hard so a task can record why it stopped.

@@ -39,6 +39,10 @@ def enqueue_log_validation(log_id: str) -> None:
     celery_app.send_task("fleetcast.validate_log", (log_id,), queue="cpu")
 
 
+def enqueue_map_validation(map_id: str) -> None:
+    celery_app.send_task("fleetcast.validate_map", (map_id,), queue="cpu")
+
+
 class RestartRefused(FleetcastError):
     """The job cannot be restarted: not failed or cancelled, nothing left to run, or restarted already."""
 

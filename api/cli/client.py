@@ -53,10 +53,27 @@ class FleetcastClient:
         return self.post("/v1/areas", {"name": name, "description": description, "geofence": geofence,
                                        "origin_lat": origin[0], "origin_lon": origin[1]})
 
-    def upload_map(self, area: str, path: Path, fmt: str | None = None) -> dict:
+    def upload_map(self, area: str, path: Path, fmt: str | None = None, wait: bool = True,
+                   timeout_s: float = 600.0) -> dict:
+        """Upload a map file; with `wait`, poll until a worker has validated it, and raise ClientError
+        with the reason if it was rejected."""
         params = {"format": fmt} if fmt else {}
         with open(path, "rb") as fh:
-            return self._check(self.http.put(f"/v1/areas/{area}/map", content=fh, params=params)).json()
+            row = self._check(self.http.put(f"/v1/areas/{area}/map", content=fh, params=params)).json()
+        return self.wait_map(area, row["version"], timeout_s) if wait else row
+
+    def wait_map(self, area: str, version: int, timeout_s: float = 600.0) -> dict:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            row = self.get(f"/v1/areas/{area}/maps/{version}")
+            if row["status"] == "valid":
+                return row
+            if row["status"] == "rejected":
+                raise ClientError(f"map version {version} was rejected: {row['reason']}", area=area,
+                                  version=version)
+            if time.monotonic() > deadline:
+                raise ClientError("map still not validated", area=area, version=version, status=row["status"])
+            time.sleep(0.3)
 
     # Logs
     def upload_log(self, area: str, path: Path, on_progress: Callable[[int], None] | None = None,

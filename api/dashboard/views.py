@@ -44,7 +44,8 @@ def area_detail(session: Session, area: Area) -> dict[str, Any]:
                 "action": e.action, "reason": e.reason, "actor": e.actor, "at": e.at}
                for e in reversed(repo.channel_history(session, area.id))]
     return {
-        "area": area, "map": latest_map, "logs": repo.list_logs(session, area.id),
+        "area": area, "map": latest_map, "newest_map": repo.newest_map_version(session, area.id),
+        "logs": repo.list_logs(session, area.id),
         "jobs": [job_public(j, area.name) for j in repo.list_jobs(session, area.id)],
         "bundles": rows, "history": history,
     }

@@ -8,10 +8,13 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
-from api.deps import Principal, PrincipalDep, SessionDep, visible_area
+from api.deps import Principal, PrincipalDep, SessionDep, SettingsDep, visible_area
 from api.errors import ApiError, not_found
 from api.schemas import MapVersionPublic
-from api.services.maps import publish_map
+from api.services.ingest_limit import ingest_limiter
+from api.services.maps import register_map
+from api.services.uploads import spool_upload
+from core.maps.limits import MAX_MAP_BYTES
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.db import session_scope
@@ -20,33 +23,33 @@ from storage.models import MapVersion
 router = APIRouter(prefix="/v1/areas/{area}/maps", tags=["maps"])
 upload_router = APIRouter(prefix="/v1/areas/{area}", tags=["maps"])
 
-MAX_MAP_BYTES = 256 * 1024 * 1024
-
 MapFormat = Literal["fleetcast-json", "commonroad", "lanelet2"]
 
 
-@upload_router.put("/map", response_model=MapVersionPublic, status_code=201,
-                   responses={200: {"description": "Identical to the latest version: that version",
-                                    "model": MapVersionPublic}},
+@upload_router.put("/map", response_model=MapVersionPublic, status_code=202,
+                   responses={200: {"description": "Identical to the newest version: that version",
+                                    "model": MapVersionPublic},
+                              413: {"description": "Larger than the map size limit"}},
                    openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}, "required": True}})
 async def upload_map(
-    area: str, request: Request, response: Response, principal: PrincipalDep,
+    area: str, request: Request, response: Response, principal: PrincipalDep, settings: SettingsDep,
     format: Annotated[MapFormat | None, Query(description="Source format; detected when omitted")] = None,
 ) -> MapVersion:
     """Upload a map version: Fleetcast JSON lane graph, CommonRoad XML 2020a (optionally gzipped) or
-    Lanelet2 OSM. An invalid map answers 422 naming the element and leaves the current version in place."""
+    Lanelet2 OSM. The version is `received`; a worker parses and validates it, and it becomes `valid` or
+    `rejected` with the reason naming the element. Poll the version. Jobs use the newest valid version,
+    so a rejected upload leaves the area's map as it was."""
     principal.require("admin", "uploader")
     area_id = await run_in_threadpool(_visible_area_id, principal, area)
-    chunks, size = [], 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > MAX_MAP_BYTES:
-            raise ApiError(413, "too_large", f"map exceeds {MAX_MAP_BYTES} bytes")
-        chunks.append(chunk)
-    data = b"".join(chunks)
-    if not data:
-        raise ApiError(400, "empty_body", "the request body must hold the map file")
-    row, created = await run_in_threadpool(publish_map, area_id, data, format)
+    # Streamed to disk, never held in memory; the API parses nothing (docs/map-format.md, "Limits").
+    path, sha, size = await spool_upload(request.stream(), settings.home_dir, MAX_MAP_BYTES,
+                                         ingest_limiter(settings.ingest_mb_per_s))
+    try:
+        if size == 0:
+            raise ApiError(400, "empty_body", "the request body must hold the map file")
+        row, created = await run_in_threadpool(register_map, area_id, path, sha, format)
+    finally:
+        path.unlink(missing_ok=True)
     if not created:
         response.status_code = 200
     return row
@@ -80,4 +83,7 @@ def get_lane_graph(area: str, version: int, session: SessionDep, principal: Prin
     row = repo.map_version(session, visible_area(session, principal, area).id, version)
     if row is None:
         raise not_found("map version", str(version))
+    if row.blob_key is None:
+        raise ApiError(409, "map_not_valid", f"map version {version} is {row.status}; only a valid version has "
+                                             "a lane graph", version=version, map_status=row.status)
     return Response(get_blob_store().get_bytes(row.blob_key), media_type="application/json")

@@ -15,7 +15,7 @@ from core.pipeline.config import job_config
 from core.pipeline.spec import JobSpec
 from storage import repositories as repo
 from storage import scoped
-from storage.models import Area, Job, JobStage, JobStagePart
+from storage.models import Area, Job, JobStage, JobStagePart, MapVersion
 from storage.scoped import AreaScope
 from storage.settings import Settings
 from workers.pipeline import BrokerUnavailable, RestartRefused, enqueue_or_fail, restart_job
@@ -91,6 +91,17 @@ def _base_logs(session: Session, scope: AreaScope, area: Area, body: JobCreate) 
     return logs, area_ids
 
 
+def _job_map(session: Session, area: Area) -> MapVersion | None:
+    """The newest valid map version. A newer upload still being validated would be silently passed over,
+    so the job waits for it: 409 until it is decided."""
+    newest = repo.newest_map_version(session, area.id)
+    if newest is not None and newest.status in ("received", "validating"):
+        raise ApiError(409, "map_pending", f"map version {newest.version} of area {area.name!r} is still being "
+                                           "validated; start the job once it is valid or rejected",
+                       version=newest.version, map_status=newest.status)
+    return repo.latest_map(session, area.id)
+
+
 def create_job(session: Session, settings: Settings, area: Area, body: JobCreate, principal: Principal) -> Job:
     if "onboard" in body.config and principal.role != "admin":
         # What vehicles run is chosen by the job's own report; overriding that choice is an admin's call.
@@ -98,9 +109,9 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     stages = _stages(body.stages)
     warm = _warm_start(session, principal.scope, body)
     cfg = job_config(body.models, body.config)
+    latest_map = _job_map(session, area)
     train_ids, eval_ids = _split(session, principal.scope, area, body)
     base_logs, base_area_ids = _base_logs(session, principal.scope, area, body)
-    latest_map = repo.latest_map(session, area.id)
     spec = JobSpec(tuple(train_ids) + tuple(base_logs), tuple(eval_ids), tuple(stages), cfg.as_dict(),
                    latest_map.id if latest_map else None, warm, base_logs=base_logs,
                    base_area_ids=tuple(base_area_ids))

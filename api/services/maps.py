@@ -1,44 +1,57 @@
-"""Map versions: parse, validate and normalise an upload, then publish it as the area's next version.
-
-Runs in a worker thread with its own transaction: parsing is CPU work and the database calls block, so
-none of it may run on the event loop.
-"""
+"""Registering a spooled map upload as the area's next version. Nothing is parsed here: the version is
+`received`, and a worker parses and validates it (workers/map_validation.py), as it does logs."""
 
 from __future__ import annotations
 
-import hashlib
+from pathlib import Path
 
 from sqlalchemy.exc import IntegrityError
 
-from core.maps.io import detect_format, load_map, map_summary
-from core.maps.json_format import dump_lane_graph_json
+from api.errors import ApiError
 from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.db import session_scope
 from storage.models import MapVersion
+from workers.pipeline import enqueue_map_validation
 
 
-def publish_map(area_id: str, data: bytes, fmt: str | None) -> tuple[MapVersion, bool]:
-    """Returns (version, created). The same bytes as the latest version give that version back."""
-    sha = hashlib.sha256(data).hexdigest()
+def register_map(area_id: str, spool: Path, sha: str, fmt: str | None) -> tuple[MapVersion, bool]:
+    """Store the upload and record it as a `received` version; returns (version, created).
+
+    The same bytes as the newest version give that version back. If it was rejected, or its validation
+    could not be queued, it is validated again under the format given now (the reason may have been the
+    format, or a storage failure), so no version is ever stuck."""
     with session_scope() as s:
-        latest = repo.latest_map(s, area_id)
-        if latest is not None and latest.sha256 == sha:
-            return latest, False
-    graph = load_map(data, fmt)  # raises MapImportError naming the element; nothing is written before
-    normalised = dump_lane_graph_json(graph)
-    # Content-addressed, so two racing uploads can never overwrite each other's lane graph.
-    key = artifact_keys.map_blob(area_id, normalised)
-    get_blob_store().put_bytes(key, normalised)
-    summary = map_summary(graph)
+        newest = repo.newest_map_version(s, area_id)
+        if newest is not None and newest.sha256 == sha:
+            if newest.status == "rejected" or newest.status == "received":
+                newest.status, newest.reason, newest.source_format = "received", None, fmt
+                s.commit()
+                _enqueue(newest.id)
+            return newest, False
+    key = artifact_keys.map_source_blob(area_id, sha)
+    store = get_blob_store()
+    if not store.exists(key):
+        store.put_file(key, spool, consume=True)  # the spool file is ours to hand over
     for _attempt in range(5):
         try:
             with session_scope() as s:
-                row = MapVersion(area_id=area_id, version=repo.next_map_version(s, area_id),
-                                 source_format=fmt or detect_format(data), sha256=sha, blob_key=key, summary=summary)
+                row = MapVersion(area_id=area_id, version=repo.next_map_version(s, area_id), source_format=fmt,
+                                 sha256=sha, source_key=key, status="received")
                 s.add(row)
-            return row, True
+            break
         except IntegrityError:
             continue  # another upload took that version number; take the next one
-    raise RuntimeError("could not allocate a map version after 5 attempts")
+    else:
+        raise RuntimeError("could not allocate a map version after 5 attempts")
+    _enqueue(row.id)  # only after the commit, so the worker finds the row
+    return row, True
+
+
+def _enqueue(map_id: str) -> None:
+    try:
+        enqueue_map_validation(map_id)
+    except Exception as e:  # any broker failure: the version stays `received`, and a re-upload retries
+        raise ApiError(503, "broker_unavailable", f"map version {map_id} is stored but its validation could "
+                       f"not be queued ({type(e).__name__}); upload the same file again to retry") from e

@@ -8,6 +8,7 @@ import numpy as np
 
 from core.errors import MapImportError
 from core.maps.geometry import cumulative_arclength
+from core.maps.limits import check_counts, check_points
 from core.maps.model import Lane, LaneGraph
 
 
@@ -15,6 +16,7 @@ def validate_lane_graph(graph: LaneGraph) -> None:
     """Raise MapImportError naming the first offending element; return None for a usable graph."""
     if not graph.lanes:
         raise MapImportError("map has no lanes")
+    check_counts(graph)
     if graph.origin_lat_lon is not None:
         _check_origin(graph.origin_lat_lon)
     for key, lane in graph.lanes.items():
@@ -97,6 +99,7 @@ def _check_polyline(points: np.ndarray, name: str, **where: str) -> None:
         raise MapImportError(f"{name} must be an (N, 2) array of x, y", field=name, shape=shape, **where)
     if len(points) < 2:
         raise MapImportError(f"{name} has fewer than 2 points", field=name, points=len(points), **where)
+    check_points(len(points), name, **where)
     _check_finite(points, name, **where)
 
 
@@ -105,6 +108,7 @@ def _check_polygon(points: np.ndarray, **where: str) -> None:
         raise MapImportError("polygon must be an (N, 2) array of x, y", field="polygon", **where)
     if len(points) < 3:
         raise MapImportError("polygon has fewer than 3 points", field="polygon", points=len(points), **where)
+    check_points(len(points), "polygon", **where)
     _check_finite(points, "polygon", **where)
 
 

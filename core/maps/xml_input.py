@@ -11,10 +11,9 @@ import xml.etree.ElementTree as ET
 import zlib
 
 from core.errors import MapImportError
+from core.maps.limits import MAX_DECOMPRESSED_BYTES, MAX_XML_ELEMENTS
 
 GZIP_MAGIC = b"\x1f\x8b"
-# A CommonRoad map of a large city area is tens of MB; anything far past that is not a map.
-MAX_DECOMPRESSED_BYTES = 512 * 1024 * 1024
 
 
 def gunzip_bounded(data: bytes, limit: int = MAX_DECOMPRESSED_BYTES) -> bytes:
@@ -48,9 +47,32 @@ def local_name(tag: str) -> str:
     return tag.rsplit("}", 1)[-1]
 
 
-def parse_xml(data: bytes, fmt: str) -> ET.Element:
+class _TooManyElements(Exception):
+    pass
+
+
+class _CountingTreeBuilder(ET.TreeBuilder):
+    """Builds the tree as ElementTree does, refusing the element past `limit` before it is built: a
+    document of millions of empty elements is a few MB but would take gigabytes as a tree."""
+
+    def __init__(self, limit: int) -> None:
+        super().__init__()
+        self.count, self.limit = 0, limit
+
+    def start(self, tag: str, attrs: dict[str, str]) -> ET.Element:
+        self.count += 1
+        if self.count > self.limit:
+            raise _TooManyElements
+        return super().start(tag, attrs)
+
+
+def parse_xml(data: bytes, fmt: str, max_elements: int = MAX_XML_ELEMENTS) -> ET.Element:
+    parser = ET.XMLParser(target=_CountingTreeBuilder(max_elements))
     try:
-        return ET.fromstring(data)
+        parser.feed(data)
+        return parser.close()
+    except _TooManyElements:
+        raise MapImportError(f"{fmt} map has more XML elements than the limit", limit=max_elements) from None
     except ET.ParseError as exc:
         line, column = exc.position
         raise MapImportError(f"{fmt} map is not well-formed XML", line=line, column=column) from exc

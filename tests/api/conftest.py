@@ -66,6 +66,21 @@ def wait_log(client: TestClient, key: str, area: str, log_id: str, timeout_s: fl
     return wait_for(decided, timeout_s, f"log {log_id} to be validated")
 
 
+def wait_map(client: TestClient, key: str, area: str, version: int, timeout_s: float = 60) -> dict:
+    def decided():
+        row = client.get(f"/v1/areas/{area}/maps/{version}", headers=auth(key)).json()
+        return row if row["status"] in ("valid", "rejected") else None
+
+    return wait_for(decided, timeout_s, f"map version {version} to be validated")
+
+
+def upload_map(client: TestClient, key: str, area: str, content: bytes | str, fmt: str | None = None) -> dict:
+    """PUT the map and wait for its validation; returns the decided version."""
+    r = client.put(f"/v1/areas/{area}/map" + (f"?format={fmt}" if fmt else ""), headers=auth(key), content=content)
+    assert r.status_code in (200, 202), r.text
+    return wait_map(client, key, area, r.json()["version"])
+
+
 def wait_job(client: TestClient, key: str, job_id: str, timeout_s: float = 180) -> dict:
     def done():
         job = client.get(f"/v1/jobs/{job_id}", headers=auth(key)).json()

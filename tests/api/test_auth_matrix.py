@@ -17,7 +17,7 @@ import json
 import pytest
 
 from core.models.registry import BASELINES
-from tests.api.conftest import GEOFENCE, auth, wait_job, wait_log
+from tests.api.conftest import GEOFENCE, auth, upload_map, wait_job, wait_log
 from tests.api.test_maps import SIMPLE_MAP
 from tests.support import straight_line_log
 
@@ -74,8 +74,7 @@ def world(app_client, keys, tmp_path_factory):
         made = {f"{role}_{scope}": create_key(s, role, [area], f"matrix {role} {scope}")[1]
                 for role in ("uploader", "vehicle") for scope, area in (("in", "matrix"), ("out", "alpha"))}
     made["admin_in"] = admin
-    r = app_client.put("/v1/areas/matrix/map", headers=auth(admin), content=json.dumps(SIMPLE_MAP))
-    assert r.status_code == 201, r.text
+    assert upload_map(app_client, admin, "matrix", json.dumps(SIMPLE_MAP))["status"] == "valid"
     d = tmp_path_factory.mktemp("matrix")
     logs = []
     for i in range(2):

@@ -6,7 +6,7 @@ import pytest
 
 from core.bundles.archive import read_verified_bundle
 from core.models.registry import BASELINES
-from tests.api.conftest import auth, wait_job, wait_log
+from tests.api.conftest import GEOFENCE, auth, wait_job, wait_log
 from tests.support import straight_line_log, wait_for
 
 
@@ -66,6 +66,25 @@ def test_job_config_errors_are_422_and_named(app_client, keys, alpha_logs):
     assert r.status_code == 422 and "job's own area" in r.json()["message"]
     r = _start(app_client, keys["uploader"], log_ids=alpha_logs, base_areas=[f"a{i}" for i in range(9)])
     assert r.status_code == 422
+
+
+def test_a_job_waits_for_a_map_still_being_validated(app_client, keys, areas):
+    from storage.db import session_scope
+    from storage.models import Area, MapVersion
+
+    r = app_client.post("/v1/areas", headers=auth(keys["admin"]), json={
+        "name": "pending-map", "geofence": GEOFENCE, "origin_lat": 34.14, "origin_lon": -118.36})
+    assert r.status_code == 201, r.text
+    with session_scope() as s:
+        area_id = s.query(Area).filter_by(name="pending-map").one().id
+        s.add(MapVersion(area_id=area_id, version=1, sha256="0" * 64, status="validating"))
+    r = app_client.post("/v1/areas/pending-map/jobs", headers=auth(keys["admin"]), json={})
+    assert r.status_code == 409 and r.json()["error"] == "map_pending", r.text
+    assert "map version 1" in r.json()["message"] and r.json()["where"]["map_status"] == "validating"
+    with session_scope() as s:
+        s.query(MapVersion).filter_by(area_id=area_id).update({"status": "rejected", "reason": "test"})
+    r = app_client.post("/v1/areas/pending-map/jobs", headers=auth(keys["admin"]), json={})
+    assert r.status_code == 422 and "0 valid log(s)" in r.json()["message"], r.text  # on its own merits now
 
 
 def test_only_admins_override_the_onboard_dispatch(app_client, keys, alpha_logs):

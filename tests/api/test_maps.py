@@ -1,6 +1,7 @@
 import json
 
-from tests.api.conftest import auth
+from tests.api.conftest import auth, upload_map, wait_map
+from tests.core.maps.osm_fixture import build_osm
 
 SIMPLE_MAP = {
     "format_version": 1,
@@ -14,43 +15,62 @@ SIMPLE_MAP = {
 def test_upload_list_and_get_map_versions(app_client, keys, areas):
     h = auth(keys["uploader"])
     r1 = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(SIMPLE_MAP))
-    assert r1.status_code == 201, r1.text
-    assert r1.json()["source_format"] == "fleetcast-json" and r1.json()["summary"]["lanes"] == 2
+    assert r1.status_code == 202, r1.text
+    assert r1.json()["status"] in ("received", "validating", "valid")
+    v1 = wait_map(app_client, keys["uploader"], "alpha", r1.json()["version"])
+    assert v1["status"] == "valid" and v1["reason"] is None
+    assert v1["source_format"] == "fleetcast-json" and v1["summary"]["lanes"] == 2
     same = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(SIMPLE_MAP))
-    assert same.status_code == 200 and same.json()["version"] == r1.json()["version"]
+    assert same.status_code == 200 and same.json()["version"] == v1["version"] and same.json()["status"] == "valid"
     wider = json.loads(json.dumps(SIMPLE_MAP))
     wider["lanes"][0]["width_m"] = 4.0
-    r2 = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(wider))
-    assert r2.status_code == 201 and r2.json()["version"] == r1.json()["version"] + 1
+    v2 = upload_map(app_client, keys["uploader"], "alpha", json.dumps(wider))
+    assert v2["status"] == "valid" and v2["version"] == v1["version"] + 1
     versions = [m["version"] for m in app_client.get("/v1/areas/alpha/maps", headers=h).json()]
-    assert versions[-2:] == [r1.json()["version"], r2.json()["version"]]
-    graph = app_client.get(f"/v1/areas/alpha/maps/{r1.json()['version']}/lane-graph", headers=h).json()
+    assert versions[-2:] == [v1["version"], v2["version"]]
+    graph = app_client.get(f"/v1/areas/alpha/maps/{v1['version']}/lane-graph", headers=h).json()
     assert [lane["id"] for lane in graph["lanes"]] == ["a", "b"] and graph["lanes"][0]["width_m"] == 3.5
-    graph2 = app_client.get(f"/v1/areas/alpha/maps/{r2.json()['version']}/lane-graph", headers=h).json()
+    graph2 = app_client.get(f"/v1/areas/alpha/maps/{v2['version']}/lane-graph", headers=h).json()
     assert graph2["lanes"][0]["width_m"] == 4.0
 
 
-def test_bad_map_names_the_offending_element_and_adds_no_version(app_client, keys, areas):
+def _valid_versions(client, h) -> list[int]:
+    return [m["version"] for m in client.get("/v1/areas/alpha/maps", headers=h).json() if m["status"] == "valid"]
+
+
+def test_bad_map_is_rejected_naming_the_element_and_leaves_the_valid_map(app_client, keys, areas):
     h = auth(keys["uploader"])
-    before = app_client.get("/v1/areas/alpha/maps", headers=h).json()
+    upload_map(app_client, keys["uploader"], "alpha", json.dumps(SIMPLE_MAP))
+    before = _valid_versions(app_client, h)
     bad = json.loads(json.dumps(SIMPLE_MAP))
     bad["lanes"][0]["successors"] = ["zzz"]
-    r = app_client.put("/v1/areas/alpha/map", headers=h, content=json.dumps(bad))
-    assert r.status_code == 422
-    assert "zzz" in r.json()["message"] and r.json()["where"].get("lane") == "a"
-    r = app_client.put("/v1/areas/alpha/map", headers=h, content=b"not a map at all")
-    assert r.status_code == 422 and "not recognised" in r.json()["message"]
-    # Numbers no map holds: 400 digits, an overflowing exponent, NaN. 422, never a server error.
+    row = upload_map(app_client, keys["uploader"], "alpha", json.dumps(bad))
+    assert row["status"] == "rejected" and "zzz" in row["reason"] and "lane=a" in row["reason"], row
+    assert row["summary"] == {}
+    r = app_client.get(f"/v1/areas/alpha/maps/{row['version']}/lane-graph", headers=h)
+    assert r.status_code == 409 and r.json()["error"] == "map_not_valid"
+    row = upload_map(app_client, keys["uploader"], "alpha", b"not a map at all")
+    assert row["status"] == "rejected" and "not recognised" in row["reason"]
+    # Numbers no map holds: 400 digits, an overflowing exponent, NaN. Rejected naming the field, never a crash.
     for literal in ("9" * 400, "1e400", "NaN", "-Infinity"):
         text = json.dumps(SIMPLE_MAP).replace("3.5", literal, 1)
-        r = app_client.put("/v1/areas/alpha/map", headers=h, content=text)
-        assert r.status_code == 422 and r.json()["where"].get("lane") == "a", (literal[:10], r.text[:200])
-        assert "width_m" in r.json()["message"]
-    assert app_client.get("/v1/areas/alpha/maps", headers=h).json() == before
+        row = upload_map(app_client, keys["uploader"], "alpha", text)
+        assert row["status"] == "rejected" and "lane=a" in row["reason"] and "width_m" in row["reason"], row
+    assert _valid_versions(app_client, h) == before
+
+
+def test_a_rejected_map_is_validated_again_when_uploaded_again_with_its_format(app_client, keys, areas):
+    # Lanelet2 XML sent as fleetcast-json is rejected; the same bytes under the right format are valid.
+    osm = build_osm()
+    wrong = upload_map(app_client, keys["uploader"], "alpha", osm, fmt="fleetcast-json")
+    assert wrong["status"] == "rejected"
+    right = upload_map(app_client, keys["uploader"], "alpha", osm, fmt="lanelet2")
+    assert right["version"] == wrong["version"] and right["status"] == "valid", right
+    assert right["source_format"] == "lanelet2" and right["summary"]["lanes"] > 1
 
 
 def test_commonroad_map_upload(app_client, keys, areas, ngsim_dir):
     data = (ngsim_dir / "USA_Lanker-2_10_T-1.xml.gz").read_bytes()
-    r = app_client.put("/v1/areas/alpha/map?format=commonroad", headers=auth(keys["admin"]), content=data)
-    assert r.status_code == 201, r.text
-    assert r.json()["source_format"] == "commonroad" and r.json()["summary"]["lanes"] > 10
+    row = upload_map(app_client, keys["admin"], "alpha", data, fmt="commonroad")
+    assert row["status"] == "valid", row
+    assert row["source_format"] == "commonroad" and row["summary"]["lanes"] > 10

@@ -8,6 +8,7 @@ lie where no writer would: in a record length, a chunk's sizes, its compressed p
 
 from __future__ import annotations
 
+import gzip
 import io
 import json
 import struct
@@ -129,6 +130,17 @@ def _lane(lane_id: str, x0: float, **links: list[str]) -> dict:
     return {"id": lane_id, "centerline": [[x0, 0.0], [x0 + 50.0, 0.0]], "width_m": 3.5, **links}
 
 
+def element_bomb() -> bytes:
+    """The map bomb: 39 KB of gzip that expands to 40 MiB of empty elements under <commonRoad>, about ten
+    million elements, which as an ElementTree took the API gigabytes."""
+    return gzip.compress(b"<commonRoad>" + b"<a/>" * (10 * MiB) + b"</commonRoad>", 9)
+
+
+def osm_node_flood(nodes: int = 2_100_000) -> bytes:
+    """A Lanelet2 file of nothing but nodes, past the element limit: 2.1 million of them in 60 MB."""
+    return b"<osm>" + b"<node id='1' lat='0' lon='0'/>" * nodes + b"</osm>"
+
+
 def corpus() -> list[tuple[str, str, Callable[[], bytes], str]]:
     """(name, kind "log" or "map", a builder of its bytes, a phrase its rejection must contain)."""
     unicode_ids = [_frame(0, [_obstacle("car\u0000one")]), *[_frame(k) for k in range(1, 5)]]
@@ -161,6 +173,11 @@ def corpus() -> list[tuple[str, str, Callable[[], bytes], str]]:
         ("map-deeply-nested.json", "map", lambda: b"[" * 200_000 + b"]" * 200_000, "nested too deeply"),
         ("map-nan-coordinates.json", "map",
          lambda: _map([{"id": "a", "centerline": [[0, 0], [float("nan"), 0]], "width_m": 3.5}]), "non-finite"),
+        ("map-element-bomb.xml.gz", "map", element_bomb, "more XML elements than the limit"),
+        ("map-osm-node-flood.osm", "map", osm_node_flood, "more XML elements than the limit"),
+        ("map-centerline-100k-points.json", "map",
+         lambda: _map([{"id": "a", "centerline": [[float(i), 0.0] for i in range(100_000)], "width_m": 3.5}]),
+         "more points than the limit"),
     ]
 
 

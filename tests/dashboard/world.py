@@ -11,7 +11,7 @@ import httpx
 from api.cli.demo import DEMO_GEOFENCE, DEMO_ORIGIN
 from core.models.registry import BASELINES
 from core.sim import generate_demo_area
-from tests.api.conftest import auth, wait_job, wait_log
+from tests.api.conftest import auth, upload_map, wait_job, wait_log
 
 # Kalman has covariances: the report's samples show its ellipses. The cost tuning is cut short: what
 # the dashboard shows is under test here, not the tuner.
@@ -28,8 +28,7 @@ def make_area(client: httpx.Client, admin_key: str, name: str, tmp: Path, with_m
     assert r.status_code == 201, r.text
     if with_map:
         generated = generate_demo_area(tmp / name, n_logs=0)
-        r = client.put(f"/v1/areas/{name}/map", headers=auth(admin_key), content=generated["map"].read_bytes())
-        assert r.status_code == 201, r.text
+        assert upload_map(client, admin_key, name, generated["map"].read_bytes())["status"] == "valid"
 
 
 def upload_logs(client: httpx.Client, key: str, area: str, tmp: Path, n_logs: int = 2,
