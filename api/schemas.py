@@ -27,6 +27,9 @@ class AreaBase(BaseModel):
     origin_lat: float = Field(..., ge=-90, le=90, description="WGS84 latitude of the map frame's origin")
     origin_lon: float = Field(..., ge=-180, le=180, description="WGS84 longitude of the map frame's origin")
     topics: TopicsModel = Field(default_factory=TopicsModel, description="Default topics of this area's logs")
+    job_budget_hours: float | None = Field(
+        None, gt=0, le=100_000, description="Cap on a job's compute estimate in worker-hours; null: the service's "
+                                            "(FLEETCAST_JOB_BUDGET_HOURS)")
 
     @field_validator("geofence")
     @classmethod
@@ -39,6 +42,13 @@ class AreaBase(BaseModel):
 
 class AreaCreate(AreaBase):
     name: str = Field(..., pattern=NAME_PATTERN, description="Lowercase slug, unique")
+
+
+class AreaUpdate(BaseModel):
+    """Only the fields sent change; `job_budget_hours: null` returns the area to the service's budget."""
+    model_config = ConfigDict(extra="forbid")
+    description: str | None = Field(None, max_length=2000)
+    job_budget_hours: float | None = Field(None, gt=0, le=100_000)
 
 
 class AreaPublic(AreaBase):
@@ -133,6 +143,9 @@ class JobPublic(BaseModel):
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
+    # The compute estimate it was accepted under: an upper bound, in hours of one worker on the reference
+    # machine (docs/api.md, "Compute budget"); None for jobs from before estimates.
+    estimate_hours: float | None = None
 
 
 class BundlePublic(BaseModel):

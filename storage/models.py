@@ -32,6 +32,8 @@ class Area(Base):
     origin_lat: Mapped[float] = mapped_column(Float)
     origin_lon: Mapped[float] = mapped_column(Float)
     topics: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    # This area's cap on a job's compute estimate; None: the service's (Settings.job_budget_hours).
+    job_budget_hours: Mapped[float | None] = mapped_column(Float, default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 

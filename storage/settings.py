@@ -52,6 +52,11 @@ class Settings(BaseSettings):
     map_parse_timeout_s: float = Field(300.0, gt=0)
     # Queue the `train` stage goes to; `gpu` once GPU workers run (docker-compose profile `gpu`).
     train_queue: Literal["cpu", "gpu"] = "cpu"
+    # A job's compute estimate (core/pipeline/budget.py: hours of one worker on the reference 2-core machine,
+    # an upper bound) may not exceed this; an area's own job_budget_hours overrides it. 0 turns it off.
+    job_budget_hours: float = Field(24.0, ge=0)
+    # The largest training batch a job's model configs may ask for, as the activations it holds.
+    job_batch_memory_gib: float = Field(16.0, ge=0)
     # Stage limits: soft below hard so a task can record why it stopped.
     stage_soft_time_limit_s: int = 3 * 3600
     stage_hard_time_limit_s: int = 3 * 3600 + 300

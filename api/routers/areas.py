@@ -7,7 +7,7 @@ from sqlalchemy.exc import IntegrityError
 
 from api.deps import PrincipalDep, SessionDep, visible_area
 from api.errors import ApiError
-from api.schemas import AreaCreate, AreaPublic
+from api.schemas import AreaCreate, AreaPublic, AreaUpdate
 from core.logs.contract import Topics
 from core.logs.validate import check_topics
 from storage import scoped
@@ -22,7 +22,8 @@ def create_area(body: AreaCreate, session: SessionDep, principal: PrincipalDep) 
     # The reader tells channels apart by topic alone: equal topics would reject every log of the area.
     check_topics(Topics(**body.topics.model_dump()))
     area = Area(name=body.name, description=body.description, geofence=[list(p) for p in body.geofence],
-                origin_lat=body.origin_lat, origin_lon=body.origin_lon, topics=body.topics.model_dump())
+                origin_lat=body.origin_lat, origin_lon=body.origin_lon, topics=body.topics.model_dump(),
+                job_budget_hours=body.job_budget_hours)
     session.add(area)
     try:
         session.commit()
@@ -40,3 +41,16 @@ def list_areas(session: SessionDep, principal: PrincipalDep) -> list[Area]:
 @router.get("/{area}", response_model=AreaPublic)
 def get_area(area: str, session: SessionDep, principal: PrincipalDep) -> Area:
     return visible_area(session, principal, area)
+
+
+@router.patch("/{area}", response_model=AreaPublic)
+def update_area(area: str, body: AreaUpdate, session: SessionDep, principal: PrincipalDep) -> Area:
+    """Change an area's description or its job budget (admin)."""
+    principal.require("admin")
+    row = visible_area(session, principal, area)
+    if "description" in body.model_fields_set and body.description is not None:
+        row.description = body.description
+    if "job_budget_hours" in body.model_fields_set:
+        row.job_budget_hours = body.job_budget_hours
+    session.commit()
+    return row

@@ -11,7 +11,8 @@ from api.deps import Principal
 from api.errors import ApiError, not_found
 from api.schemas import JobCreate, JobPublic, StagePublic
 from core.errors import ConfigError
-from core.pipeline.config import job_config
+from core.pipeline.budget import DataSize, Estimate, estimate_job
+from core.pipeline.config import JobConfig, job_config
 from core.pipeline.spec import JobSpec
 from storage import repositories as repo
 from storage import scoped
@@ -102,6 +103,50 @@ def _job_map(session: Session, area: Area) -> MapVersion | None:
     return repo.latest_map(session, area.id)
 
 
+def _samples(stats: dict | None) -> dict[str, int]:
+    """Obstacle samples by type of one log, from its validation stats. Logs validated before the stats
+    counted them give an upper bound: every track present in every frame."""
+    stats = stats or {}
+    if "samples_by_type" in stats:
+        return dict(stats["samples_by_type"])
+    return {t: n * int(stats.get("frames", 0)) for t, n in (stats.get("obstacles_by_type") or {}).items()}
+
+
+def _sum(rows: list[dict[str, int]]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for row in rows:
+        for t, n in row.items():
+            out[t] = out.get(t, 0) + n
+    return out
+
+
+def _within_budget(session: Session, settings: Settings, area: Area, cfg: JobConfig, stages: list[str],
+                   train_ids: list[str], eval_ids: list[str], has_map: bool) -> Estimate:
+    """The job's compute estimate (core/pipeline/budget.py); 422 naming it and the limit when it is past
+    the area's budget, or when a training batch would not fit the memory limit."""
+    rows = repo.logs_by_ids(session, [*train_ids, *eval_ids])
+    data = DataSize(_sum([_samples(rows[i].stats) for i in train_ids if i in rows]),
+                    _sum([_samples(rows[i].stats) for i in eval_ids if i in rows]), has_map)
+    estimate = estimate_job(cfg, stages, data)
+    budget_h = area.job_budget_hours if area.job_budget_hours is not None else settings.job_budget_hours
+    hours = estimate.seconds / 3600
+    if budget_h > 0 and hours > budget_h:
+        top = estimate.largest()
+        scope = "area's" if area.job_budget_hours is not None else "service's"
+        raise ApiError(422, "over_budget", f"the job's compute estimate is {hours:,.1f} worker-hours, past the "
+                       f"{scope} budget of {budget_h:g} h; the largest part is {top.stage} {top.what}: "
+                       f"{top.seconds / 3600:,.1f} h ({top.why}). Lower it in the job's config, or raise the "
+                       "budget (docs/api.md, \"Compute budget\")",
+                       estimate_hours=round(hours, 2), budget_hours=budget_h, largest=top.as_dict())
+    gib = estimate.peak_batch_bytes / 2**30
+    if settings.job_batch_memory_gib > 0 and gib > settings.job_batch_memory_gib:
+        raise ApiError(422, "over_budget", f"model {estimate.peak_batch_model}'s training batch would hold about "
+                       f"{gib:,.1f} GiB of activations, past the limit of {settings.job_batch_memory_gib:g} GiB; "
+                       "lower its batch_size or raster_px", model=estimate.peak_batch_model,
+                       estimate_gib=round(gib, 2), limit_gib=settings.job_batch_memory_gib)
+    return estimate
+
+
 def create_job(session: Session, settings: Settings, area: Area, body: JobCreate, principal: Principal) -> Job:
     if "onboard" in body.config and principal.role != "admin":
         # What vehicles run is chosen by the job's own report; overriding that choice is an admin's call.
@@ -112,9 +157,11 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     latest_map = _job_map(session, area)
     train_ids, eval_ids = _split(session, principal.scope, area, body)
     base_logs, base_area_ids = _base_logs(session, principal.scope, area, body)
+    estimate = _within_budget(session, settings, area, cfg, stages, [*train_ids, *base_logs], eval_ids,
+                              latest_map is not None)
     spec = JobSpec(tuple(train_ids) + tuple(base_logs), tuple(eval_ids), tuple(stages), cfg.as_dict(),
                    latest_map.id if latest_map else None, warm, base_logs=base_logs,
-                   base_area_ids=tuple(base_area_ids))
+                   base_area_ids=tuple(base_area_ids), estimate=estimate.as_dict())
     job = Job(area_id=area.id, state="queued", run=1, spec=spec.as_dict())
     job.stages = [JobStage(name=name, position=i) for i, name in enumerate(stages)]
     session.add(job)
@@ -170,5 +217,6 @@ def job_public(job: Job, area_name: str) -> JobPublic:
         stages=stages,
         train_log_ids=list(spec.train_log_ids), eval_log_ids=list(spec.eval_log_ids), models=spec.models,
         bundle_id=job.bundle_id, created_at=job.created_at,
+        estimate_hours=None if spec.estimate is None else spec.estimate["hours"],
         started_at=job.started_at, finished_at=job.finished_at,
     )

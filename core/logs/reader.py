@@ -24,7 +24,7 @@ from core.logs.contract import DriveLog, LogMetadata, ObstacleType, Topics
 from core.logs.decode import Decoder, make_decoder
 from core.logs.records import RecordPass, check_end, records
 from core.logs.schemas import MessageKind
-from core.logs.tracks import track_types
+from core.logs.tracks import samples_by_type, track_types
 from core.logs.validate import (
     DEFAULT_LIMITS,
     DEFAULT_TOPICS,
@@ -80,14 +80,17 @@ def _read_fast(stream: IO[bytes], file: str, topics: Topics, limits: LogLimits) 
 
 
 def log_stats(log: DriveLog) -> dict[str, Any]:
-    """A summary for listings: duration, frame count, distinct tracks per type, ego and plans present."""
+    """A summary for listings: duration, frame count, distinct tracks per type, obstacle samples (one per
+    obstacle per frame) per type, which size a job's compute estimate, ego and plans present."""
     frames = log.frames
     duration_ns = frames[-1].timestamp_ns - frames[0].timestamp_ns if frames else 0
     by_type = Counter(track_types(log).values())
+    samples = samples_by_type(log)
     return {
         "duration_s": duration_ns / 1e9,
         "frames": len(frames),
         "obstacles_by_type": {t.value: by_type.get(t, 0) for t in ObstacleType},
+        "samples_by_type": {t.value: samples.get(t, 0) for t in ObstacleType},
         "ego": bool(log.ego_poses),
         "plans": len(log.plans),
     }

@@ -113,6 +113,12 @@ def track_types(log: DriveLog) -> dict[str, ObstacleType]:
     return dict(zip(ids, _majority(track_codes, type_codes, len(ids)), strict=True))
 
 
+def samples_by_type(log: DriveLog) -> dict[ObstacleType, int]:
+    """Obstacle samples (one per obstacle per frame) of each type, by each sample's own type."""
+    counts = np.bincount(_samples(log.frames).type_codes.astype(np.int64), minlength=len(OBSTACLE_TYPES))
+    return {OBSTACLE_TYPES[i]: int(c) for i, c in enumerate(counts)}
+
+
 def tracks_from_log(log: DriveLog) -> dict[str, Track]:
     """Every track of the log, keyed by track id, in order of first appearance."""
     samples = _samples(log.frames)

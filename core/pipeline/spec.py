@@ -29,6 +29,8 @@ class JobSpec:
     # annotated and read on their own area's map; evaluation stays on this area's held-out logs.
     base_logs: dict[str, str | None] = field(default_factory=dict)
     base_area_ids: tuple[str, ...] = ()
+    # The compute estimate the job was accepted under (core.pipeline.budget.Estimate.as_dict()).
+    estimate: dict[str, Any] | None = None
 
     @property
     def log_ids(self) -> list[str]:
@@ -45,7 +47,8 @@ class JobSpec:
         return {"version": self.version, "train_log_ids": list(self.train_log_ids),
                 "eval_log_ids": list(self.eval_log_ids), "stages": list(self.stages), "config": self.config,
                 "map_version_id": self.map_version_id, "warm_start_bundle_id": self.warm_start_bundle_id,
-                "base_logs": dict(self.base_logs), "base_area_ids": list(self.base_area_ids)}
+                "base_logs": dict(self.base_logs), "base_area_ids": list(self.base_area_ids),
+                "estimate": self.estimate}
 
     def map_of(self, log_id: str) -> str | None:
         """The map version a log of the job is read on: its own area's."""
@@ -59,6 +62,7 @@ class JobSpec:
         try:
             return cls(tuple(doc["train_log_ids"]), tuple(doc["eval_log_ids"]), tuple(doc["stages"]),
                        dict(doc["config"]), doc.get("map_version_id"), doc.get("warm_start_bundle_id"), version,
-                       dict(doc.get("base_logs") or {}), tuple(doc.get("base_area_ids") or ()))
+                       dict(doc.get("base_logs") or {}), tuple(doc.get("base_area_ids") or ()),
+                       doc.get("estimate"))
         except KeyError as e:
             raise ConfigError(f"job spec lacks {e.args[0]!r}") from None

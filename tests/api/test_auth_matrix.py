@@ -31,6 +31,7 @@ POLICY: dict[tuple[str, str], tuple[tuple[str, ...], int]] = {
     ("POST", "/v1/areas"): (("admin",), 403),
     ("GET", "/v1/areas"): (ALL, 403),
     ("GET", "/v1/areas/{area}"): (ALL, 403),
+    ("PATCH", "/v1/areas/{area}"): (("admin",), 403),
     ("GET", "/v1/areas/{area}/maps"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/maps/{version}"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/maps/{version}/lane-graph"): (STAFF, 403),
@@ -106,6 +107,8 @@ def _body(method: str, path: str, log_bytes: bytes) -> dict:
     if path.endswith("/jobs") and method == "POST":
         # Refused on its merits (422) once authorised: an empty body would start a full default job.
         return {"json": {"models": ["no-such-model"]}}
+    if method == "PATCH":
+        return {"json": {"description": "auth matrix"}}
     if path.endswith(("/promote", "/rollback")):
         return {"json": {"reason": "auth matrix"}}
     return {}

@@ -87,6 +87,38 @@ def test_a_job_waits_for_a_map_still_being_validated(app_client, keys, areas):
     assert r.status_code == 422 and "0 valid log(s)" in r.json()["message"], r.text  # on its own merits now
 
 
+HOSTILE_RASTER = {"models": {"semantic_lstm": {"epochs": 10000, "raster_px": 1024, "batch_size": 65536,
+                                               "width_mult": 4, "map_dim": 4096}}}
+
+
+def test_a_job_past_its_compute_budget_is_refused_naming_the_estimate_and_the_limit(app_client, keys, alpha_logs):
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, models=["semantic_lstm"], config=HOSTILE_RASTER)
+    assert r.status_code == 422 and r.json()["error"] == "over_budget", r.text
+    body = r.json()
+    assert "past the service's budget of 24 h" in body["message"] and "train semantic_lstm" in body["message"]
+    assert body["where"]["estimate_hours"] > 1000 and body["where"]["budget_hours"] == 24
+    # Cheap in time but not in memory: a batch of 4,096 rasters.
+    big_batch = {"models": {"semantic_lstm": {"batch_size": 4096, "epochs": 1, "max_train_samples": 8}}}
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, models=["semantic_lstm"], config=big_batch)
+    assert r.status_code == 422 and "GiB of activations" in r.json()["message"], r.text
+    assert r.json()["where"]["model"] == "semantic_lstm"
+    # An area's own budget, set by an admin only, overrides the service's; null gives it back.
+    r = app_client.patch("/v1/areas/alpha", headers=auth(keys["uploader"]), json={"job_budget_hours": 0.01})
+    assert r.status_code == 403
+    r = app_client.patch("/v1/areas/alpha", headers=auth(keys["admin"]), json={"job_budget_hours": 0.01})
+    assert r.status_code == 200 and r.json()["job_budget_hours"] == 0.01
+    try:
+        r = _start(app_client, keys["uploader"], log_ids=alpha_logs)  # the bundle alone is a minute
+        assert r.status_code == 422 and "past the area's budget of 0.01 h" in r.json()["message"], r.text
+    finally:
+        r = app_client.patch("/v1/areas/alpha", headers=auth(keys["admin"]), json={"job_budget_hours": None})
+        assert r.status_code == 200 and r.json()["job_budget_hours"] is None
+    r = _start(app_client, keys["uploader"], log_ids=alpha_logs, stages=["validate"])
+    assert r.status_code == 202, r.text
+    job = wait_job(app_client, keys["uploader"], r.json()["id"])
+    assert job["estimate_hours"] is not None and job["estimate_hours"] < 0.01  # what it was accepted under
+
+
 def test_only_admins_override_the_onboard_dispatch(app_client, keys, alpha_logs):
     every_cv = {"onboard": {role: ["constant_velocity"] for role in ("vehicle_caution", "vehicle_normal",
                                                                     "vehicle_ignore", "pedestrian", "other")}}

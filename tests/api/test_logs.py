@@ -23,6 +23,7 @@ def test_valid_log_gets_stats(valid_log):
     row, path = valid_log
     assert row["stats"]["frames"] == 120
     assert row["stats"]["obstacles_by_type"]["vehicle"] == 4
+    assert row["stats"]["samples_by_type"]["vehicle"] == 4 * 120  # four vehicles in every frame
     assert row["road_test_id"] == "rt-good"
     import hashlib
 

@@ -20,6 +20,13 @@ class CandidateModelConfig(TrainingConfig):
         number("models.candidates", "hidden", self.hidden, 2, 4096, integer=True)
         number("models.candidates", "embed", self.embed, 2, 4096, integer=True)
 
+    def sample_seconds(self) -> float:
+        # The exit and lane-sequence MLPs train at about 20,000 samples/s: 0.05 ms, rounded up.
+        return 0.1e-3 * max(0.1, (self.hidden / 64) ** 2)
+
+    def sample_types(self) -> tuple[str, ...] | None:
+        return ("vehicle",)
+
 
 @dataclass(frozen=True)
 class JunctionExitConfig(CandidateModelConfig):

@@ -33,6 +33,11 @@ class LSTMConfig(TrainingConfig):
         if self.loss not in LSTM_LOSSES:
             raise ConfigError(f"models.lstm.loss must be one of {list(LSTM_LOSSES)}", section="models.lstm", key="loss")
 
+    def sample_seconds(self) -> float:
+        # 1,045 samples/s in the Lankershim-2 job at hidden 128, embed 64, 30 steps: 0.96 ms, rounded up.
+        gates = self.hidden * (self.hidden + self.embed) / (128 * 192)
+        return 1.2e-3 * max(0.1, gates * self.steps / 30)
+
 
 @dataclass(frozen=True)
 class SemanticLSTMConfig(LSTMConfig):
@@ -50,3 +55,14 @@ class SemanticLSTMConfig(LSTMConfig):
         number("models.semantic_lstm", "map_dim", self.map_dim, 1, 4096, integer=True)
         number("models.semantic_lstm", "width_mult", self.width_mult, 0.1, 4.0)
         number("models.semantic_lstm", "raster_px", self.raster_px, 32, 1024, integer=True)
+
+    def sample_seconds(self) -> float:
+        # MobileNetV2 at 224 px, width 1: 15.8 samples/s, 63 ms (64 /s at 112 px: the cost goes with the
+        # pixels); its FLOPs go about with the square of the width. Rounded up, plus the LSTM.
+        pixels = (self.raster_px / 224) ** 2
+        return 80e-3 * pixels * max(0.05, self.width_mult**2) + LSTMConfig.sample_seconds(self)
+
+    def sample_activation_bytes(self) -> float:
+        # Measured: 92 MiB per sample at 224 px, width 1 (27 MiB at 112 px); activations go with the
+        # pixels and the channel count, which the width multiplies.
+        return 100 * 2**20 * (self.raster_px / 224) ** 2 * self.width_mult

@@ -44,3 +44,17 @@ class TrainingConfig:
         number(s, "loader_workers", self.loader_workers, -1, 64, integer=True)
         if self.device not in ("auto", "cpu", "cuda"):
             raise ConfigError("device must be auto, cpu or cuda", section=s, key="device", value=self.device)
+
+    # The job's compute estimate (core/pipeline/budget.py) asks each family what one training sample
+    # costs on the reference machine (docs/benchmarks.md), from its measured figure scaled by its sizes.
+    def sample_seconds(self) -> float:
+        """Seconds of one training step's share per sample (forward, backward, optimiser), rounded up."""
+        return 1e-3
+
+    def sample_activation_bytes(self) -> float:
+        """Memory one sample of a training batch holds for the backward pass."""
+        return 1e6
+
+    def sample_types(self) -> tuple[str, ...] | None:
+        """The obstacle types the family trains and is evaluated on; None: every type."""
+        return None

@@ -43,3 +43,9 @@ class PedestrianConfig(TrainingConfig):
         if self.loss not in PEDESTRIAN_LOSSES:
             raise ConfigError(f"models.pedestrian.loss must be one of {sorted(PEDESTRIAN_LOSSES)}", section=s,
                               key="loss")
+
+    def sample_seconds(self) -> float:
+        return 1e-3 * max(0.1, (self.hidden / 64) ** 2)  # an LSTM-sized step at the default width
+
+    def sample_types(self) -> tuple[str, ...] | None:
+        return ("pedestrian",)

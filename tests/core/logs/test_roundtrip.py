@@ -77,13 +77,15 @@ def test_other_topics_are_ignored_and_absent_optional_topics_stay_empty(tmp_path
     assert frames_only.metadata.road_test_id == ""
 
 
-def test_stats_count_distinct_tracks_per_type(tmp_path):
+def test_stats_count_distinct_tracks_and_samples_per_type(tmp_path):
     log = sample_log(n_frames=20)
     stats = log_stats(log)
     assert stats == {
         "duration_s": pytest.approx(1.9),
         "frames": 20,
         "obstacles_by_type": {"vehicle": 1, "pedestrian": 1, "bicycle": 1, "unknown": 0},
+        # One sample per obstacle per frame: the bicycle is in 7 of the 20 frames.
+        "samples_by_type": {"vehicle": 20, "pedestrian": 20, "bicycle": 7, "unknown": 0},
         "ego": True,
         "plans": 4,
     }
