@@ -120,13 +120,22 @@ def _sum(rows: list[dict[str, int]]) -> dict[str, int]:
     return out
 
 
-def _within_budget(session: Session, settings: Settings, area: Area, cfg: JobConfig, stages: list[str],
-                   train_ids: list[str], eval_ids: list[str], has_map: bool) -> Estimate:
+def _log_stats(session: Session, scope: AreaScope, area: Area, ids: list[str],
+               base_area_ids: list[str]) -> dict[str, dict | None]:
+    """Validation stats of the job's logs: its own area's through the scope, the base areas' (already in
+    scope: they came through scoped.area) by area."""
+    stats = {r.id: r.stats for r in scoped.logs(session, scope, area.id, ids).values()}
+    for base_id in base_area_ids:
+        stats.update({r.id: r.stats for r in repo.list_logs(session, base_id, status="valid")})
+    return stats
+
+
+def _within_budget(settings: Settings, area: Area, cfg: JobConfig, stages: list[str], train_ids: list[str],
+                   eval_ids: list[str], stats: dict[str, dict | None], has_map: bool) -> Estimate:
     """The job's compute estimate (core/pipeline/budget.py); 422 naming it and the limit when it is past
     the area's budget, or when a training batch would not fit the memory limit."""
-    rows = repo.logs_by_ids(session, [*train_ids, *eval_ids])
-    data = DataSize(_sum([_samples(rows[i].stats) for i in train_ids if i in rows]),
-                    _sum([_samples(rows[i].stats) for i in eval_ids if i in rows]), has_map)
+    data = DataSize(_sum([_samples(stats.get(i)) for i in train_ids]), _sum([_samples(stats.get(i)) for i in eval_ids]),
+                    has_map)
     estimate = estimate_job(cfg, stages, data)
     budget_h = area.job_budget_hours if area.job_budget_hours is not None else settings.job_budget_hours
     hours = estimate.seconds / 3600
@@ -157,7 +166,8 @@ def create_job(session: Session, settings: Settings, area: Area, body: JobCreate
     latest_map = _job_map(session, area)
     train_ids, eval_ids = _split(session, principal.scope, area, body)
     base_logs, base_area_ids = _base_logs(session, principal.scope, area, body)
-    estimate = _within_budget(session, settings, area, cfg, stages, [*train_ids, *base_logs], eval_ids,
+    stats = _log_stats(session, principal.scope, area, [*train_ids, *eval_ids], base_area_ids)
+    estimate = _within_budget(settings, area, cfg, stages, [*train_ids, *base_logs], eval_ids, stats,
                               latest_map is not None)
     spec = JobSpec(tuple(train_ids) + tuple(base_logs), tuple(eval_ids), tuple(stages), cfg.as_dict(),
                    latest_map.id if latest_map else None, warm, base_logs=base_logs,
