@@ -25,7 +25,7 @@ def register_map(area_id: str, spool: Path, sha: str, fmt: str | None) -> tuple[
     with session_scope() as s:
         newest = repo.newest_map_version(s, area_id)
         if newest is not None and newest.sha256 == sha:
-            if newest.status == "rejected" or newest.status == "received":
+            if newest.status in ("rejected", "received"):
                 newest.status, newest.reason, newest.source_format = "received", None, fmt
                 s.commit()
                 _enqueue(newest.id)

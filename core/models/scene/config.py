@@ -26,6 +26,10 @@ class SceneConfig(TrainingConfig):
     mode_loss_weight: float = 0.5  # cross-entropy on the winning mode, beside its regression
     top_loss_weight: float = 0.1  # regression of the most probable mode as well (net.multimodal_loss)
     central_loss_weight: float = 1.0  # regression of mode 0 on every sample (net.multimodal_loss)
+    # > 0: the scores learn soft targets, exp(−mean distance / this), not the endpoint winner alone (net.py):
+    # the most probable mode becomes the one close all along. 0.3 m: 3 s ADE 1.075 and 1.019 (seeds 0, 1)
+    # against 1.120 and 1.116 with winner-takes-all scores, on Lankershim-2 (docs/benchmarks.md).
+    score_temperature_m: float = 0.3
     mirror: float = 0.5  # share of training samples mirrored left to right (augmentation)
     batch_size: int = 256  # the 2-core CPU's best throughput (docs/models.md)
     epochs: int = 15  # the whole one-cycle schedule: patience counts only in its second half (training.py)
@@ -51,6 +55,7 @@ class SceneConfig(TrainingConfig):
         number(s, "mode_loss_weight", self.mode_loss_weight, 0.0, 100.0)
         number(s, "top_loss_weight", self.top_loss_weight, 0.0, 100.0)
         number(s, "central_loss_weight", self.central_loss_weight, 0.0, 100.0)
+        number(s, "score_temperature_m", self.score_temperature_m, 0.0, 100.0)
         if self.hidden % self.heads:
             raise ConfigError("models.scene.hidden must be a multiple of heads", section=s, key="heads")
 

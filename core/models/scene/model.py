@@ -123,7 +123,7 @@ class SceneModel(TorchModel):
         modes, logits = net(*(batch[k] for k in INPUT_NAMES))
         c = self.config
         return (multimodal_loss(modes, logits, batch["target"], batch["valid"], c.mode_loss_weight, c.top_loss_weight,
-                                c.central_loss_weight),
+                                c.central_loss_weight, c.score_temperature_m),
                 int(batch["history"].shape[0]))
 
     def fit(self, data: TrainingData) -> dict[str, Any]:

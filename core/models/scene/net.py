@@ -127,10 +127,13 @@ class SceneExport(nn.Module):
 
 
 def multimodal_loss(modes: torch.Tensor, logits: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
-                    mode_weight: float, top_weight: float = 0.0, central_weight: float = 0.0) -> torch.Tensor:
+                    mode_weight: float, top_weight: float = 0.0, central_weight: float = 0.0,
+                    score_temperature_m: float = 0.0) -> torch.Tensor:
     """Winner-takes-all: the mode nearest the ground truth at its last valid step (Argoverse picks by
     endpoint) is regressed with a smooth L1 over the valid steps, and its index is the cross-entropy
-    target of the scores. Metres in, metres out."""
+    target of the scores. With `score_temperature_m` > 0 the scores' target is soft instead: each mode
+    in proportion to exp(−its mean distance to the truth / temperature), so a mode that is always close
+    earns probability even where another is closest. Metres in, metres out."""
     v = valid.to(modes.dtype)
     last = (v * torch.arange(1, v.shape[1] + 1, device=v.device)).argmax(dim=1)  # last valid step
     index = last.view(-1, 1, 1, 1).expand(-1, modes.shape[1], 1, 2)
@@ -138,7 +141,13 @@ def multimodal_loss(modes: torch.Tensor, logits: torch.Tensor, target: torch.Ten
     end_true = target.gather(1, last.view(-1, 1, 1).expand(-1, 1, 2))  # (B, 1, 2)
     best = (end_pred - end_true).norm(dim=-1).argmin(dim=1)
     rows = torch.arange(len(best), device=best.device)
-    loss = _regression(modes[rows, best], target, v) + mode_weight * F.cross_entropy(logits, best)
+    if score_temperature_m > 0:
+        distance = ((modes - target.unsqueeze(1)).norm(dim=-1) * v.unsqueeze(1)).sum(-1) / v.sum(-1, keepdim=True)
+        soft = torch.softmax(-distance.detach() / score_temperature_m, dim=-1)
+        score_loss = -(soft * F.log_softmax(logits, dim=-1)).sum(-1).mean()
+    else:
+        score_loss = F.cross_entropy(logits, best)
+    loss = _regression(modes[rows, best], target, v) + mode_weight * score_loss
     if central_weight > 0:
         # Mode 0 regressed on every sample: the central guess, which the others leave to specialise.
         loss = loss + central_weight * _regression(modes[:, 0], target, v)

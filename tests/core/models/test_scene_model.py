@@ -224,3 +224,26 @@ def test_logs_on_different_maps_each_read_their_own_lanes():
     assert (merged.poly.relation[:n_road, n_road:] == 0).all() and (merged.poly.relation[n_road:, :n_road] == 0).all()
     feeds = merged.feeds()
     assert feeds["lanes"].shape[0] == len(data) and np.isfinite(feeds["lanes"]).all()
+
+
+def test_soft_score_targets_favour_the_mode_that_is_close_all_along():
+    # Mode 0 runs 0.2 m beside the truth all along; mode 1 swings 2 m out and comes back to the truth's
+    # endpoint; mode 2 is far. Winner-takes-all, which picks by endpoint, raises mode 1's score; the soft
+    # target, by mean distance, raises mode 0's: the better single guess.
+    import torch
+
+    from core.models.scene.net import multimodal_loss
+
+    t = torch.arange(1, 11, dtype=torch.float32)
+    truth = torch.stack([t, torch.zeros_like(t)], -1).unsqueeze(0)  # (1, 10, 2)
+    lateral = (torch.full_like(t, 0.2), 2.0 * torch.sin(torch.pi * t / 10), torch.full_like(t, 5.0))
+    modes = torch.stack([torch.stack([t, y], -1) for y in lateral]).unsqueeze(0)  # (1, 3, 10, 2)
+    valid = torch.ones(1, 10)
+
+    def favoured(temperature: float) -> int:
+        logits = torch.zeros(1, 3, requires_grad=True)
+        multimodal_loss(modes, logits, truth, valid, 1.0, score_temperature_m=temperature).backward()
+        return int((-logits.grad.sum(0)).argmax())  # the mode whose score the loss raises most
+
+    assert favoured(0.3) == 0
+    assert favoured(0.0) == 1
