@@ -6,7 +6,7 @@ from pathlib import Path
 
 from sqlalchemy.exc import IntegrityError
 
-from api.errors import ApiError
+from api.services.queueing import enqueue_validation
 from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import get_blob_store
@@ -49,8 +49,4 @@ def register_log(area_id: str, spool: Path, sha: str, size: int, filename: str,
 
 
 def _enqueue(log_id: str) -> None:
-    try:
-        enqueue_log_validation(log_id)
-    except Exception as e:  # any broker failure: the row stays `received`, and a re-upload retries
-        raise ApiError(503, "broker_unavailable", f"log {log_id} is stored but its validation could not be "
-                       f"queued ({type(e).__name__}); upload the same file again to retry") from e
+    enqueue_validation(enqueue_log_validation, "log", log_id)

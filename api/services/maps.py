@@ -7,7 +7,7 @@ from pathlib import Path
 
 from sqlalchemy.exc import IntegrityError
 
-from api.errors import ApiError
+from api.services.queueing import enqueue_validation
 from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import get_blob_store
@@ -50,8 +50,4 @@ def register_map(area_id: str, spool: Path, sha: str, fmt: str | None) -> tuple[
 
 
 def _enqueue(map_id: str) -> None:
-    try:
-        enqueue_map_validation(map_id)
-    except Exception as e:  # any broker failure: the version stays `received`, and a re-upload retries
-        raise ApiError(503, "broker_unavailable", f"map version {map_id} is stored but its validation could "
-                       f"not be queued ({type(e).__name__}); upload the same file again to retry") from e
+    enqueue_validation(enqueue_map_validation, "map version", map_id)
