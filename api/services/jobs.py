@@ -4,6 +4,7 @@ the job's rows are committed, so a worker never sees a job that is not there yet
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 from sqlalchemy.orm import Session
 
@@ -112,14 +113,6 @@ def _samples(stats: dict | None) -> dict[str, int]:
     return {t: n * int(stats.get("frames", 0)) for t, n in (stats.get("obstacles_by_type") or {}).items()}
 
 
-def _sum(rows: list[dict[str, int]]) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for row in rows:
-        for t, n in row.items():
-            out[t] = out.get(t, 0) + n
-    return out
-
-
 def _log_stats(session: Session, scope: AreaScope, area: Area, ids: list[str],
                base_area_ids: list[str]) -> dict[str, dict | None]:
     """Validation stats of the job's logs: its own area's through the scope, the base areas' (already in
@@ -134,8 +127,8 @@ def _within_budget(settings: Settings, area: Area, cfg: JobConfig, stages: list[
                    eval_ids: list[str], stats: dict[str, dict | None], has_map: bool) -> Estimate:
     """The job's compute estimate (core/pipeline/budget.py); 422 naming it and the limit when it is past
     the area's budget, or when a training batch would not fit the memory limit."""
-    data = DataSize(_sum([_samples(stats.get(i)) for i in train_ids]), _sum([_samples(stats.get(i)) for i in eval_ids]),
-                    has_map)
+    data = DataSize(sum((Counter(_samples(stats.get(i))) for i in train_ids), Counter()),
+                    sum((Counter(_samples(stats.get(i))) for i in eval_ids), Counter()), has_map)
     estimate = estimate_job(cfg, stages, data)
     budget_h = area.job_budget_hours if area.job_budget_hours is not None else settings.job_budget_hours
     hours = estimate.seconds / 3600

@@ -117,7 +117,7 @@ def _training(cfg: JobConfig, name: str, data: DataSize) -> tuple[StageCost | No
         return None, 0.0  # analytic: nothing to train (the Kalman filter's grid is the tune stage's)
     mc = _model_config(cfg, name)
     types = mc.sample_types()
-    windows = min(cfg.training.max_samples, _total(data.train, types) / cfg.training.stride_steps)
+    windows = min(cfg.training.max_samples, _windows(data.train, cfg.training.stride_steps, types))
     per_epoch = windows * (1 - mc.validation_fraction)
     if mc.max_train_samples:
         per_epoch = min(per_epoch, mc.max_train_samples)
