@@ -35,6 +35,7 @@ from core.models.intentions.inputs import history_window
 from core.models.onnx_session import ort_session
 from core.models.pedestrian.inputs import neighbour_inputs
 from core.models.registry import family, model_class
+from core.models.scene.inputs import FEED_NAMES
 from core.models.scene.outputs import to_prediction
 from core.onboard.rows import FrameRows
 from core.raster.config import RasterConfig
@@ -113,6 +114,11 @@ class OnnxScene:
         self.name, self.session = name, ort_session(graph, threads)
         self.config = doc["config"]
         self.step_s = float(signature["outputs"][0]["step_s"])
+        graph_inputs = tuple(i.name for i in self.session.get_inputs())
+        if graph_inputs != FEED_NAMES:
+            # A bundle trained before the lane pieces were shared takes per-target lane points.
+            raise BundleError("the scene model's graph takes other inputs than this runtime builds; retrain the "
+                              "area's bundle", model=name, graph=",".join(graph_inputs), runtime=",".join(FEED_NAMES))
 
     def predict(self, rows: FrameRows, priors: dict) -> TrajectoryPrediction:
         if rows.scene_rows is None:

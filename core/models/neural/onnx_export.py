@@ -18,10 +18,12 @@ OPSET = 17
 
 
 def export_module(module: torch.nn.Module, example: tuple[torch.Tensor, ...], input_names: list[str],
-                  output_names: list[str]) -> bytes:
+                  output_names: list[str], first_axes: dict[str, str] | None = None) -> bytes:
+    """The module as ONNX bytes. Every input's and output's first axis is dynamic, named "batch" unless
+    `first_axes` names it otherwise (an input whose length is not the batch's)."""
     module.eval()
     buf = io.BytesIO()
-    axes = {n: {0: "batch"} for n in input_names + output_names}
+    axes = {n: {0: (first_axes or {}).get(n, "batch")} for n in input_names + output_names}
     with warnings.catch_warnings():
         # The exporter warns about LSTM batch sizes and its own deprecation; parity tests check the result.
         warnings.simplefilter("ignore")

@@ -32,7 +32,9 @@ class SceneConfig(TrainingConfig):
     score_temperature_m: float = 0.3
     mirror: float = 0.5  # share of training samples mirrored left to right (augmentation)
     batch_size: int = 256  # the 2-core CPU's best throughput (docs/models.md)
-    epochs: int = 15  # the whole one-cycle schedule: patience counts only in its second half (training.py)
+    # The whole one-cycle schedule: patience counts only in its second half (training.py). 3 s ADE on
+    # Lankershim-2 (seeds 0, 1): 15 epochs 1.171 / 1.129, 25 epochs 1.095 / 1.068, 40 epochs 1.105 / 1.000.
+    epochs: int = 40
     patience: int = 10  # the winner-takes-all validation loss is noisy from epoch to epoch
     average_epochs: float = 2.0  # validate and keep the weights' average over ~2 epochs (training.py)
 
@@ -60,8 +62,10 @@ class SceneConfig(TrainingConfig):
             raise ConfigError("models.scene.hidden must be a multiple of heads", section=s, key="heads")
 
     def sample_seconds(self) -> float:
-        # 2,162 samples/s in the Lankershim-2 job at the defaults: 0.46 ms, rounded up to 0.6. Half of
-        # it encodes the polylines and agents, a quarter is attention, a quarter decodes the modes.
-        tokens = (self.agents + self.lanes * self.lane_points / 8) / 32
-        share = 0.5 * tokens + 0.25 * self.layers / 2 + 0.25 * self.modes * self.steps / 180
-        return 0.6e-3 * (self.hidden / 64) ** 2 * max(0.1, share)
+        # About 4,000 samples/s in harness fits on Lankershim-2 at the defaults, loading included:
+        # 0.25 ms, rounded up to 0.3. Of the network's time (bench: doubling each size alone), the lane
+        # slots take 45 %, the attention layers 25 %, the decoded modes 20 % and the agents 10 %; the
+        # pieces, encoded once per batch, hardly count.
+        share = (0.45 * self.lanes / 24 + 0.1 * self.agents / 8 + 0.25 * self.layers / 2
+                 + 0.2 * self.modes * self.steps / 180)
+        return 0.3e-3 * (self.hidden / 64) ** 2 * max(0.1, share)

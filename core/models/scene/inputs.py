@@ -6,9 +6,12 @@ x along its heading, y to its left), positions in metres / POSITION_SCALE_M:
 - the target's history: core.models.inputs.history_inputs;
 - its N nearest neighbours of the same frame within a radius, each with its own history
   (AGENT_CHANNELS); the rows are the `history` sub-key's, so no extra feature is stored;
-- the M polylines of the area map nearest to it within a radius (LANE_CHANNELS): lane centrelines cut
-  into pieces of equal length, and crosswalk outlines, with flags for junction and crosswalk and for how
-  each lane relates to the lane the target is on (the same, a successor, a predecessor, a neighbour);
+- the M polylines of the area map nearest to it within a radius: lane centrelines cut into pieces of
+  equal length, and crosswalk outlines. Each piece's shape is in the piece's own frame (PIECE_CHANNELS,
+  built once per map), so a frame's pieces are encoded once for all of its targets however many read
+  them (HiVT's and QCNet's split). What is each target's own is the piece's pose in the target's frame
+  and how its lane relates to the target's lane: the same, a successor, a predecessor, a neighbour
+  (POSE_CHANNELS, per target and slot);
 - masks, 1 where a slot holds something.
 Selecting (which rows, which polylines) is split from building the channels, so that training can keep
 the small index arrays of every sample and build the large channel arrays per batch.
@@ -29,7 +32,13 @@ _TYPE_NAMES = [name for name, _ in sorted(TYPE_CODES.items(), key=lambda kv: kv[
 AGENT_CHANNELS = ("rel_x", "rel_y", "cos_rel_heading", "sin_rel_heading", "speed", "valid",
                   *(f"is_{name}" for name in _TYPE_NAMES))
 RELATIONS = ("same", "successor", "predecessor", "left", "right")  # of a lane to the target's lane
-LANE_CHANNELS = ("rel_x", "rel_y", "dir_x", "dir_y", "valid", "junction", "crosswalk", *RELATIONS)
+# A piece's points in its own frame: origin at its centroid, x along its chord (first to last point).
+PIECE_CHANNELS = ("x", "y", "dir_x", "dir_y", "junction", "crosswalk")
+# The piece's frame seen from the target's, and its lane's relation to the target's lane.
+POSE_CHANNELS = ("rel_x", "rel_y", "cos_rel_heading", "sin_rel_heading", *RELATIONS)
+# The network's inputs, in the ONNX graph's order. `pieces` are the distinct pieces some row reads;
+# `lane_index` (n, M) points each slot at one of them.
+FEED_NAMES = ("history", "agents", "agent_mask", "pieces", "lane_index", "lane_pose", "lane_mask")
 NONE = -1  # an empty slot in an index array
 OWN_LANE_MAX_M = 2.5  # the target is on a lane whose centreline is this close
 OWN_LANE_MAX_HEADING = np.pi / 4  # and that points its way
@@ -47,6 +56,9 @@ class MapPolylines:
     crosswalk: np.ndarray  # (S,) bool
     relation: np.ndarray  # (L, L) int8: 1 + RELATIONS index of lane b seen from lane a, 0 for none
     lane_ids: tuple[str, ...]
+    shape: np.ndarray  # (S, P, PIECE_CHANNELS) float32: each piece in its own frame (piece_shapes)
+    centre: np.ndarray  # (S, 2) map frame: the origin of each piece's frame
+    axis: np.ndarray  # (S,) radians, map frame: the x axis of each piece's frame
 
     def __len__(self) -> int:
         return len(self.points)
@@ -75,8 +87,38 @@ def map_polylines(graph: LaneGraph, piece_m: float, points: int) -> MapPolylines
         junction.append(False)
         crosswalk.append(True)
     arr = np.zeros((0, points, 2)) if not pts else np.stack(pts)
-    return MapPolylines(arr, _tangents(arr), np.array(lane, np.int64), np.array(junction, bool),
-                        np.array(crosswalk, bool), _relations(graph, lane_ids, index), lane_ids)
+    tangents, junction_arr, crosswalk_arr = _tangents(arr), np.array(junction, bool), np.array(crosswalk, bool)
+    shape, centre, axis = piece_shapes(arr, tangents, junction_arr, crosswalk_arr)
+    return MapPolylines(arr, tangents, np.array(lane, np.int64), junction_arr, crosswalk_arr,
+                        _relations(graph, lane_ids, index), lane_ids, shape, centre, axis)
+
+
+def piece_shapes(points: np.ndarray, tangents: np.ndarray, junction: np.ndarray, crosswalk: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each piece in its own frame: (S, P, PIECE_CHANNELS) float32, and that frame's origin (S, 2) and
+    x axis (S,) in the map frame. The origin is the centroid; the axis runs from the first point to the
+    last, or to the middle one where they meet (a crosswalk's closed ring), or along map x where the
+    piece has no length."""
+    s, p = points.shape[:2]
+    out = np.zeros((s, p, len(PIECE_CHANNELS)), np.float32)
+    if s == 0:
+        return out, np.zeros((0, 2)), np.zeros(0)
+    centre = points.mean(axis=1)
+    chord = points[:, -1] - points[:, 0]
+    ring = np.linalg.norm(chord, axis=-1) < 1e-6
+    chord[ring] = points[ring, p // 2] - points[ring, 0]
+    flat = np.linalg.norm(chord, axis=-1) < 1e-6
+    chord[flat] = (1.0, 0.0)
+    axis = np.arctan2(chord[:, 1], chord[:, 0])
+    c, sn = np.cos(axis)[:, None], np.sin(axis)[:, None]
+    d = points - centre[:, None]
+    out[..., 0] = (c * d[..., 0] + sn * d[..., 1]) / POSITION_SCALE_M
+    out[..., 1] = (-sn * d[..., 0] + c * d[..., 1]) / POSITION_SCALE_M
+    out[..., 2] = c * tangents[..., 0] + sn * tangents[..., 1]
+    out[..., 3] = -sn * tangents[..., 0] + c * tangents[..., 1]
+    out[..., 4] = junction[:, None]
+    out[..., 5] = crosswalk[:, None]
+    return out, centre, axis
 
 
 def _at_arclength(line: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -146,30 +188,35 @@ def select_lanes(poly: MapPolylines | None, origin: np.ndarray, heading: np.ndar
 
 
 def lane_features(poly: MapPolylines | None, picked: np.ndarray, own: np.ndarray, origin: np.ndarray,
-                  heading: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
-    """The selected polylines in each target's frame: (n, m, P, LANE_CHANNELS) float32 and a (n, m)
-    float32 mask; zeros in empty slots."""
+                  heading: np.ndarray, points: int) -> dict[str, np.ndarray]:
+    """The selected polylines of n targets: `pieces` (U, P, PIECE_CHANNELS), the U distinct pieces any
+    target reads (at least one, zeros where none does, so no input is ever empty); `lane_index` (n, m)
+    int64 into them; `lane_pose` (n, m, POSE_CHANNELS) float32; and `lane_mask` (n, m) float32. Empty
+    slots point at piece 0 with a zero pose and mask."""
     n, m = picked.shape
-    out = np.zeros((n, m, points, len(LANE_CHANNELS)), np.float32)
     present = picked >= 0
+    pose = np.zeros((n, m, len(POSE_CHANNELS)), np.float32)
     if poly is None or not present.any():
-        return out, present.astype(np.float32)
+        return {"pieces": np.zeros((1, points, len(PIECE_CHANNELS)), np.float32),
+                "lane_index": np.zeros((n, m), np.int64), "lane_pose": pose, "lane_mask": present.astype(np.float32)}
+    used, inverse = np.unique(picked[present], return_inverse=True)
+    index = np.zeros((n, m), np.int64)
+    index[present] = inverse
     safe = np.where(present, picked, 0)
-    c, s = np.cos(heading)[:, None, None], np.sin(heading)[:, None, None]
-    d = poly.points[safe] - origin[:, None, None, :]
-    t = poly.directions[safe]
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    d = poly.centre[safe] - origin[:, None, :]
+    rel_heading = poly.axis[safe] - heading[:, None]
     lane = poly.lane[safe]
     relation = np.where((own[:, None] >= 0) & (lane >= 0),
                         poly.relation[np.maximum(own, 0)[:, None], np.maximum(lane, 0)], 0)
-    flags = np.concatenate([np.ones((n, m, 1)), poly.junction[safe][..., None], poly.crosswalk[safe][..., None],
-                            relation[..., None] == np.arange(1, len(RELATIONS) + 1)], axis=-1)
-    out[..., 0] = (c * d[..., 0] + s * d[..., 1]) / POSITION_SCALE_M
-    out[..., 1] = (-s * d[..., 0] + c * d[..., 1]) / POSITION_SCALE_M
-    out[..., 2] = c * t[..., 0] + s * t[..., 1]
-    out[..., 3] = -s * t[..., 0] + c * t[..., 1]
-    out[..., 4:] = flags[:, :, None, :]
-    out *= present[..., None, None]
-    return out, present.astype(np.float32)
+    pose[..., 0] = (c * d[..., 0] + s * d[..., 1]) / POSITION_SCALE_M
+    pose[..., 1] = (-s * d[..., 0] + c * d[..., 1]) / POSITION_SCALE_M
+    pose[..., 2] = np.cos(rel_heading)
+    pose[..., 3] = np.sin(rel_heading)
+    pose[..., 4:] = relation[..., None] == np.arange(1, len(RELATIONS) + 1)
+    pose *= present[..., None]
+    return {"pieces": poly.shape[used], "lane_index": index, "lane_pose": pose,
+            "lane_mask": present.astype(np.float32)}
 
 
 def select_agents(xy: np.ndarray, frame: np.ndarray, targets: np.ndarray, n_agents: int, radius_m: float
@@ -257,10 +304,8 @@ class SceneRows:
         """The network's inputs for `rows`, by the ONNX input names."""
         origin, heading = self.origin[rows], self.heading[rows]
         agents, agent_mask = agent_features(self.agent_table, self.agents[rows], origin, heading)
-        lanes, lane_mask = lane_features(self.poly, self.lanes[rows], self.own_lane[rows], origin, heading,
-                                         self.lane_points)
-        return {"history": self.history[rows], "agents": agents, "agent_mask": agent_mask, "lanes": lanes,
-                "lane_mask": lane_mask}
+        lanes = lane_features(self.poly, self.lanes[rows], self.own_lane[rows], origin, heading, self.lane_points)
+        return {"history": self.history[rows], "agents": agents, "agent_mask": agent_mask, **lanes}
 
 
 def scene_rows(history: dict[str, np.ndarray], targets: np.ndarray, frame: np.ndarray, poly: MapPolylines | None,
@@ -316,6 +361,8 @@ def merge_polylines(polys: list[MapPolylines | None]) -> tuple[MapPolylines | No
         np.concatenate([np.where(d.lane >= 0, d.lane + a, NONE) for d, a in zip(distinct, lanes[:-1].tolist(),
                                                                                  strict=True)]),
         np.concatenate([d.junction for d in distinct]), np.concatenate([d.crosswalk for d in distinct]), relation,
-        tuple(f"{i}:{lane_id}" for i, d in enumerate(distinct) for lane_id in d.lane_ids))
+        tuple(f"{i}:{lane_id}" for i, d in enumerate(distinct) for lane_id in d.lane_ids),
+        np.concatenate([d.shape for d in distinct]), np.concatenate([d.centre for d in distinct]),
+        np.concatenate([d.axis for d in distinct]))
     shift = {id(d): (int(pieces[i]), int(lanes[i])) for i, d in enumerate(distinct)}
     return merged, [shift[id(p)] if p is not None else (0, 0) for p in polys]

@@ -21,7 +21,9 @@ from core.models.neural.training import BatchedDataset
 from core.models.scene.config import SceneConfig
 from core.models.scene.inputs import (
     AGENT_CHANNELS,
-    LANE_CHANNELS,
+    FEED_NAMES,
+    PIECE_CHANNELS,
+    POSE_CHANNELS,
     MapPolylines,
     SceneRows,
     concat_scene_rows,
@@ -32,7 +34,7 @@ from core.models.scene.net import SceneExport, SceneNet, multimodal_loss
 from core.models.scene.outputs import to_prediction
 
 PREDICT_BATCH = 512
-INPUT_NAMES = ["history", "agents", "agent_mask", "lanes", "lane_mask"]
+INPUT_NAMES = list(FEED_NAMES)
 OUTPUT_NAMES = ["modes", "probabilities"]
 
 
@@ -65,25 +67,33 @@ def rows_of(data: TrainingData, config: SceneConfig) -> SceneRows:
     return rows.take(back)
 
 
-def _flip(x: torch.Tensor, rows: torch.Tensor, channels: tuple[str, ...], negate: tuple[str, ...],
-          swap: tuple[str, str] | None = None) -> torch.Tensor:
+def _mirrored(x: torch.Tensor, channels: tuple[str, ...], negate: tuple[str, ...],
+              swap: tuple[str, str] | None = None) -> torch.Tensor:
     sign = torch.ones(len(channels))
     sign[[channels.index(c) for c in negate]] = -1.0
     order = list(range(len(channels)))
     if swap is not None:
         a, b = channels.index(swap[0]), channels.index(swap[1])
         order[a], order[b] = b, a
-    flipped = x[..., order] * sign
-    return torch.where(rows.view((-1,) + (1,) * (x.dim() - 1)), flipped, x)
+    return x[..., order] * sign
+
+
+def _flip(x: torch.Tensor, rows: torch.Tensor, channels: tuple[str, ...], negate: tuple[str, ...],
+          swap: tuple[str, str] | None = None) -> torch.Tensor:
+    return torch.where(rows.view((-1,) + (1,) * (x.dim() - 1)), _mirrored(x, channels, negate, swap), x)
 
 
 def mirror_batch(batch: dict[str, torch.Tensor], rows: torch.Tensor) -> dict[str, torch.Tensor]:
     """The batch with `rows` mirrored left to right in the target's frame (y → −y): the scene of a car
-    driving the mirror image of the road. Lane relations swap left and right; everything else keeps."""
+    driving the mirror image of the road. Lane relations swap left and right; everything else keeps.
+    Pieces are shared by rows, so the mirrored rows read mirrored copies appended after the originals."""
     out = dict(batch)
     out["history"] = _flip(batch["history"], rows, HISTORY_CHANNELS, ("rel_y", "sin_rel_heading"))
     out["agents"] = _flip(batch["agents"], rows, AGENT_CHANNELS, ("rel_y", "sin_rel_heading"))
-    out["lanes"] = _flip(batch["lanes"], rows, LANE_CHANNELS, ("rel_y", "dir_y"), ("left", "right"))
+    pieces = batch["pieces"]
+    out["pieces"] = torch.cat([pieces, _mirrored(pieces, PIECE_CHANNELS, ("y", "dir_y"))])
+    out["lane_index"] = batch["lane_index"] + rows.unsqueeze(1) * len(pieces)
+    out["lane_pose"] = _flip(batch["lane_pose"], rows, POSE_CHANNELS, ("rel_y", "sin_rel_heading"), ("left", "right"))
     out["target"] = _flip(batch["target"], rows, ("x", "y"), ("y",))
     return out
 
@@ -164,10 +174,13 @@ class SceneModel(TorchModel):
     def example_inputs(self, batch: int = 2) -> tuple[torch.Tensor, ...]:
         c, h = self.config, self.params.get("history_steps", 20)
         g = torch.Generator().manual_seed(0)
+        pieces = 3 * batch  # the distinct pieces of a frame: a dynamic axis of its own
         return (torch.rand(batch, h, len(HISTORY_CHANNELS), generator=g),
                 torch.rand(batch, c.agents, h, len(AGENT_CHANNELS), generator=g),
                 (torch.rand(batch, c.agents, generator=g) > 0.3).float(),
-                torch.rand(batch, c.lanes, c.lane_points, len(LANE_CHANNELS), generator=g),
+                torch.rand(pieces, c.lane_points, len(PIECE_CHANNELS), generator=g),
+                torch.randint(0, pieces, (batch, c.lanes), generator=g),
+                torch.rand(batch, c.lanes, len(POSE_CHANNELS), generator=g),
                 (torch.rand(batch, c.lanes, generator=g) > 0.3).float())
 
     def signature(self) -> dict[str, Any]:
@@ -179,8 +192,13 @@ class SceneModel(TorchModel):
             {"name": "agents", "dtype": "float32", "shape": ["batch", c.agents, h, len(AGENT_CHANNELS)],
              "channels": list(AGENT_CHANNELS), "frame": "target (x forward, y left), metres / 10", "built_by": built},
             {"name": "agent_mask", "dtype": "float32", "shape": ["batch", c.agents], "built_by": built},
-            {"name": "lanes", "dtype": "float32", "shape": ["batch", c.lanes, c.lane_points, len(LANE_CHANNELS)],
-             "channels": list(LANE_CHANNELS), "frame": "target (x forward, y left), metres / 10", "built_by": built},
+            {"name": "pieces", "dtype": "float32", "shape": ["pieces", c.lane_points, len(PIECE_CHANNELS)],
+             "channels": list(PIECE_CHANNELS), "frame": "the piece's own (origin its centroid, x along its chord), "
+             "metres / 10", "built_by": built},
+            {"name": "lane_index", "dtype": "int64", "shape": ["batch", c.lanes], "built_by": built},
+            {"name": "lane_pose", "dtype": "float32", "shape": ["batch", c.lanes, len(POSE_CHANNELS)],
+             "channels": list(POSE_CHANNELS), "frame": "the piece's frame in the target's, metres / 10",
+             "built_by": built},
             {"name": "lane_mask", "dtype": "float32", "shape": ["batch", c.lanes], "built_by": built},
         ]
         outputs = [{"name": "modes", "dtype": "float32", "shape": ["batch", c.modes, c.steps, 2],
@@ -189,4 +207,5 @@ class SceneModel(TorchModel):
         return {"inputs": inputs, "outputs": outputs, "opset": onnx_export.OPSET}
 
     def export_onnx(self) -> bytes:
-        return onnx_export.export_module(SceneExport(self.net), self.example_inputs(), INPUT_NAMES, OUTPUT_NAMES)
+        return onnx_export.export_module(SceneExport(self.net), self.example_inputs(), INPUT_NAMES, OUTPUT_NAMES,
+                                         first_axes={"pieces": "pieces"})

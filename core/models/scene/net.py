@@ -1,8 +1,12 @@
 """The scene network: a vectorized encoder (VectorNet-style polyline subgraphs, attention from the
 target to its context) and a multi-modal decoder.
 
-- The target's history and each neighbour's are flattened over time into one token each (an MLP);
-  each lane polyline becomes one token by a two-layer point MLP with max-pooling (VectorNet's subgraph).
+- The target's history and each neighbour's are flattened over time into one token each (an MLP).
+- Each distinct lane piece of the batch (or the frame, on board) is encoded once, in its own frame, by a
+  two-layer point MLP with max-pooling (VectorNet's subgraph). Each target's lane token is then an MLP
+  of that piece token beside the piece's pose in the target's frame and its lane relation (HiVT's and
+  QCNet's split of what is shared from what is relative): the costly point MLP runs once per piece, not
+  once per piece and target.
 - `layers` pre-norm attention blocks let the target token read the lane and agent tokens (and itself,
   so that a target alone on an empty road still attends to something).
 - K learned mode queries, added to the target token, are decoded into K trajectories of `steps` points
@@ -22,19 +26,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from core.models.inputs import HISTORY_CHANNELS, POSITION_SCALE_M, SPEED_SCALE_MPS
-from core.models.scene.inputs import AGENT_CHANNELS, LANE_CHANNELS
+from core.models.scene.inputs import AGENT_CHANNELS, PIECE_CHANNELS, POSE_CHANNELS
 
 _MASKED = -1e4  # added to the scores of absent tokens (finite, so a fully masked row stays finite)
 
 
 def _mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(inputs, hidden), nn.LayerNorm(hidden), nn.ReLU(), nn.Linear(hidden, out))
-
-
-def masked_max(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Max over dim -2 of (…, P, D) where mask (…, P) is 1; zero where nothing is present."""
-    pooled = (x + (mask.unsqueeze(-1) - 1.0) * 1e4).max(dim=-2).values
-    return pooled * mask.amax(dim=-1, keepdim=True)
 
 
 class PolylineEncoder(nn.Module):
@@ -46,13 +44,12 @@ class PolylineEncoder(nn.Module):
         self.point2, self.pooled2 = nn.Linear(hidden, hidden), nn.Linear(hidden, hidden, bias=False)
         self.norm2 = nn.LayerNorm(hidden)
 
-    def forward(self, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """(B, M, P, C) points and (B, M) mask → (B, M, D) tokens."""
-        pmask = mask.unsqueeze(-1).expand(points.shape[:-1])
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        """(S, P, C) points, every one present → (S, D) tokens."""
         p = self.point1(points)
-        g = masked_max(p, pmask)
+        g = p.max(dim=-2).values
         p = F.relu(self.norm2(self.point2(p) + self.pooled2(g).unsqueeze(-2)))
-        return masked_max(p, pmask)
+        return p.max(dim=-2).values
 
 
 class TargetAttention(nn.Module):
@@ -82,7 +79,8 @@ class SceneNet(nn.Module):
         self.steps, self.modes = steps, modes
         self.target = _mlp(history_steps * len(HISTORY_CHANNELS), hidden, hidden)
         self.agent = _mlp(history_steps * len(AGENT_CHANNELS), hidden, hidden)
-        self.lane = PolylineEncoder(len(LANE_CHANNELS), hidden)
+        self.piece = PolylineEncoder(len(PIECE_CHANNELS), hidden)
+        self.lane = _mlp(hidden + len(POSE_CHANNELS), hidden, hidden)
         self.blocks = nn.ModuleList(TargetAttention(hidden, heads) for _ in range(layers))
         self.mode_queries = nn.Parameter(torch.randn(modes, hidden) * 0.5)
         self.decoder = nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, 2 * hidden), nn.ReLU())
@@ -96,12 +94,15 @@ class SceneNet(nn.Module):
         prior = torch.arange(1, steps + 1, dtype=torch.float32) * (SPEED_SCALE_MPS * step_s / POSITION_SCALE_M)
         self.register_buffer("prior_steps", prior, persistent=False)
 
-    def forward(self, history: torch.Tensor, agents: torch.Tensor, agent_mask: torch.Tensor, lanes: torch.Tensor,
-                lane_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, history: torch.Tensor, agents: torch.Tensor, agent_mask: torch.Tensor, pieces: torch.Tensor,
+                lane_index: torch.Tensor, lane_pose: torch.Tensor, lane_mask: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
         b = history.shape[0]
         x = self.target(history.reshape(b, -1))
         agent_tokens = self.agent(agents.reshape(b, agents.shape[1], -1)) * agent_mask.unsqueeze(-1)
-        context = torch.cat([x.unsqueeze(1), self.lane(lanes, lane_mask), agent_tokens], dim=1)
+        shared = self.piece(pieces)[lane_index]  # (B, M, D): each piece encoded once, read by every slot
+        lane_tokens = self.lane(torch.cat([shared, lane_pose], dim=-1)) * lane_mask.unsqueeze(-1)
+        context = torch.cat([x.unsqueeze(1), lane_tokens, agent_tokens], dim=1)
         mask = torch.cat([torch.ones_like(lane_mask[:, :1]), lane_mask, agent_mask], dim=1)
         for block in self.blocks:
             x = block(x, context, mask)
@@ -120,9 +121,10 @@ class SceneExport(nn.Module):
         super().__init__()
         self.net = net
 
-    def forward(self, history: torch.Tensor, agents: torch.Tensor, agent_mask: torch.Tensor, lanes: torch.Tensor,
-                lane_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        modes, logits = self.net(history, agents, agent_mask, lanes, lane_mask)
+    def forward(self, history: torch.Tensor, agents: torch.Tensor, agent_mask: torch.Tensor, pieces: torch.Tensor,
+                lane_index: torch.Tensor, lane_pose: torch.Tensor, lane_mask: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        modes, logits = self.net(history, agents, agent_mask, pieces, lane_index, lane_pose, lane_mask)
         return modes, F.softmax(logits, dim=-1)
 
 

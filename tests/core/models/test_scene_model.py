@@ -3,6 +3,8 @@ untrained network predicting constant velocity, learning, and ONNX parity with t
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -10,9 +12,11 @@ from core.maps.model import Crosswalk, Lane, LaneGraph
 from core.models.base import TrainingData
 from core.models.scene.inputs import (
     AGENT_CHANNELS,
-    LANE_CHANNELS,
     NONE,
+    PIECE_CHANNELS,
+    POSE_CHANNELS,
     agent_features,
+    lane_features,
     map_polylines,
     scene_rows,
     select_agents,
@@ -44,26 +48,53 @@ def test_polylines_cut_lanes_and_mark_relations_to_the_targets_lane():
     assert poly.lane_ids[own[0]] == "a"
     # Facing west on the same spot, it is on no lane (lanes are directed).
     assert select_lanes(poly, origin, np.array([np.pi]), 16, 100.0)[1][0] == NONE
-    from core.models.scene.inputs import lane_features
-
-    feats, mask = lane_features(poly, picked, own, origin, heading, 5)
-    assert mask.sum() == 16
-    col = {name: i for i, name in enumerate(LANE_CHANNELS)}
+    feeds = lane_features(poly, picked, own, origin, heading, 5)
+    assert feeds["lane_mask"].sum() == 16
+    pose = {name: feeds["lane_pose"][0, :, i] for i, name in enumerate(POSE_CHANNELS)}
+    piece = {name: feeds["pieces"][feeds["lane_index"][0], 0, i] for i, name in enumerate(PIECE_CHANNELS)}
     lane_of = {poly.lane_ids[i]: i for i in range(len(poly.lane_ids))}
     for slot, s in enumerate(picked[0]):
-        flags = feats[0, slot, 0]
         name = "crosswalk" if poly.lane[s] == NONE else poly.lane_ids[poly.lane[s]]
-        assert flags[col["same"]] == (name == "a")
-        assert flags[col["successor"]] == (name == "a2") == flags[col["junction"]]
-        assert flags[col["left"]] == (name == "b")
-        assert flags[col["crosswalk"]] == (name == "crosswalk")
-    # The nearest piece is the target's own, around it: x from -2 m to 8 m ahead, y 0.2 m to its right.
-    first = feats[0, 0]
+        assert pose["same"][slot] == (name == "a")
+        assert pose["successor"][slot] == (name == "a2") == piece["junction"][slot]
+        assert pose["left"][slot] == (name == "b")
+        assert piece["crosswalk"][slot] == (name == "crosswalk")
+    # The nearest piece is the target's own, the one that ends where it is (10 m to 20 m along lane a;
+    # of the two that touch it, the first): its centroid (15, 0) is 5 m behind and 0.2 m to the right,
+    # and it points the target's way.
     assert poly.lane[picked[0, 0]] == lane_of["a"]
-    assert np.allclose(first[:, col["rel_x"]] * 10, [-20, -17.5, -15, -12.5, -10]) or \
-        np.allclose(first[:, col["rel_y"]] * 10, -0.2)
+    assert np.allclose(feeds["lane_pose"][0, 0, :4] * [10, 10, 1, 1], [-5.0, -0.2, 1.0, 0.0])
+    # In its own frame the piece runs along x, centred on its middle point.
+    own_piece = feeds["pieces"][feeds["lane_index"][0, 0]]
+    assert np.allclose(own_piece[:, 0] * 10, [-5, -2.5, 0, 2.5, 5]) and np.allclose(own_piece[:, 1:4], [0, 1, 0])
     # Beyond the radius nothing is picked.
     assert (select_lanes(poly, np.array([[500.0, 500.0]]), heading, 4, 50.0)[0] == NONE).all()
+
+
+def test_lane_inputs_are_the_same_wherever_the_scene_lies_and_each_piece_is_sent_once():
+    """The pieces are in their own frames and their poses in the targets': moving and turning the whole
+    scene (map and targets together) changes no input. Targets that read the same piece share it."""
+    road = _two_lane_road()
+    origin, heading = np.array([[20.0, 0.2], [24.0, 3.4]]), np.array([0.0, 0.1])
+    angle, shift = 2.0, np.array([-300.0, 120.0])
+    turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+    def moved(line: np.ndarray) -> np.ndarray:
+        return line @ turn.T + shift
+
+    lanes = {k: replace(v, centerline=moved(v.centerline)) for k, v in road.lanes.items()}
+    elsewhere = LaneGraph(lanes, crosswalks={k: Crosswalk(k, moved(c.polygon)) for k, c in road.crosswalks.items()})
+    feeds, picks = [], []
+    for graph, xy, yaw in ((road, origin, heading), (elsewhere, moved(origin), heading + angle)):
+        poly = map_polylines(graph, piece_m=10.0, points=5)
+        picked, own = select_lanes(poly, xy, yaw, 6, 100.0)
+        feeds.append(lane_features(poly, picked, own, xy, yaw, 5))
+        picks.append(picked)
+    for k in feeds[0]:
+        assert np.allclose(feeds[0][k], feeds[1][k], atol=1e-5), k
+    # Two targets side by side read the same nearby pieces: each is in `pieces` once.
+    picked = picks[0]
+    assert len(feeds[0]["pieces"]) == len(np.unique(picked[picked >= 0])) < feeds[0]["lane_mask"].sum()
 
 
 def test_neighbours_are_the_nearest_of_the_same_frame_in_the_targets_frame():
@@ -140,18 +171,27 @@ def test_mirroring_flips_the_chosen_rows_left_to_right_and_twice_is_none():
     g = torch.Generator().manual_seed(0)
     batch = {"history": torch.randn(3, 5, 6, generator=g),
              "agents": torch.randn(3, 2, 5, len(AGENT_CHANNELS), generator=g),
-             "lanes": torch.randn(3, 4, 3, len(LANE_CHANNELS), generator=g),
+             "pieces": torch.randn(5, 3, len(PIECE_CHANNELS), generator=g),
+             "lane_index": torch.randint(0, 5, (3, 4), generator=g),
+             "lane_pose": torch.randn(3, 4, len(POSE_CHANNELS), generator=g),
              "target": torch.randn(3, 7, 2, generator=g)}
     rows = torch.tensor([True, False, True])
     once = mirror_batch(batch, rows)
-    y, left, right = LANE_CHANNELS.index("rel_y"), LANE_CHANNELS.index("left"), LANE_CHANNELS.index("right")
-    assert torch.equal(once["lanes"][0, ..., y], -batch["lanes"][0, ..., y])
-    assert torch.equal(once["lanes"][0, ..., left], batch["lanes"][0, ..., right])
+    y, left, right = POSE_CHANNELS.index("rel_y"), POSE_CHANNELS.index("left"), POSE_CHANNELS.index("right")
+    assert torch.equal(once["lane_pose"][0, ..., y], -batch["lane_pose"][0, ..., y])
+    assert torch.equal(once["lane_pose"][0, ..., left], batch["lane_pose"][0, ..., right])
     assert torch.equal(once["target"][2, :, 1], -batch["target"][2, :, 1])
     assert torch.equal(once["target"][2, :, 0], batch["target"][2, :, 0])
-    for k in batch:
+    # The pieces are shared: a mirrored row reads a mirrored copy (y negated), an unchosen row the original.
+    read = once["pieces"][once["lane_index"]]
+    before = batch["pieces"][batch["lane_index"]]
+    py = PIECE_CHANNELS.index("y")
+    assert torch.equal(read[0, ..., py], -before[0, ..., py]) and torch.equal(read[1], before[1])
+    for k in ("history", "agents", "lane_pose", "target"):
         assert torch.equal(once[k][1], batch[k][1]), k  # an unchosen row is untouched
         assert torch.equal(mirror_batch(once, rows)[k], batch[k]), k
+    twice = mirror_batch(once, rows)
+    assert torch.equal(twice["pieces"][twice["lane_index"]], before)
 
 
 def test_an_interrupted_scene_fit_with_mirroring_and_averaging_resumes_to_the_same_weights():
@@ -179,6 +219,8 @@ def test_scene_onnx_graph_matches_torch():
                       50.0, 4)
     feeds = rows.feeds()
     assert feeds["lane_mask"].sum() > 0 and feeds["agent_mask"].sum() > 0
+    # The pieces axis is its own: the graph must not tie it to the batch.
+    assert len(feeds["pieces"]) != len(feeds["history"])
     modes, probs = model.predict_feeds(feeds)
     got_modes, got_probs = run_onnx(model.artifacts()["model.onnx"], feeds)
     assert got_modes.shape == modes.shape and np.abs(got_modes - modes).max() < 1e-4
@@ -223,7 +265,9 @@ def test_logs_on_different_maps_each_read_their_own_lanes():
     n_road = len(map_polylines(road, config.lane_piece_m, config.lane_points).lane_ids)
     assert (merged.poly.relation[:n_road, n_road:] == 0).all() and (merged.poly.relation[n_road:, :n_road] == 0).all()
     feeds = merged.feeds()
-    assert feeds["lanes"].shape[0] == len(data) and np.isfinite(feeds["lanes"]).all()
+    assert feeds["lane_pose"].shape[0] == len(data) and np.isfinite(feeds["lane_pose"]).all()
+    present = feeds["lane_mask"] > 0
+    assert np.array_equal(feeds["pieces"][feeds["lane_index"][present]], merged.poly.shape[merged.lanes[present]])
 
 
 def test_soft_score_targets_favour_the_mode_that_is_close_all_along():
