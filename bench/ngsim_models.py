@@ -58,16 +58,22 @@ def run_pedestrian_area(c: FleetcastClient, data: Path, tmp: Path, body: dict, h
     return c.report(job["bundle_id"]), job["bundle_id"]
 
 
-def run_area(c: FleetcastClient, area: str, data: Path, tmp: Path, body: dict) -> tuple[dict, str]:
+def run_area(c: FleetcastClient, area: str, data: Path, tmp: Path, body: dict, tile: bool = True
+             ) -> tuple[dict, str]:
     from core.importers.commonroad_scenarios import import_commonroad
+    from core.importers.commonroad_xml import map_id_of
 
-    imported = import_commonroad(sorted(data.glob(AREAS[area])), tmp / area)
+    files = sorted(data.glob(AREAS[area]))
+    # US-101 comes as 27 short road sections, each its own map id and frame: tiled side by side into one
+    # map (core.importers.commonroad_scenarios), or, with --no-tiles, an area without a map.
+    tiled = area if tile and len({map_id_of(f.name.split('.')[0]) for f in files}) > 1 else None
+    imported = import_commonroad(files, tmp / area, tiled_area=tiled)
     c.ensure_area(area, GEOFENCE, (34.14, -118.36), f"NGSIM {area}")
     if len(imported) == 1:
         c.upload_map(area, imported[0].map_path)
+        if tiled:
+            print(f"{area}: its road sections tiled into one map", flush=True)
     else:
-        # US-101 comes as many short road sections, each its own map id and frame: one area cannot
-        # have one map for them, so it trains without one (history-based models; the rest are skipped).
         print(f"{area}: {len(imported)} map ids; no map uploaded", flush=True)
     ids = {p.stem: c.upload_log(area, p)["id"] for a in imported for p in a.log_paths}
     c.wait_logs(area, list(ids.values()), timeout_s=600)
@@ -99,6 +105,8 @@ def main() -> None:
     parser.add_argument("--models", help="comma-separated; default every model")
     parser.add_argument("--config", default="{}", help="job config overrides (JSON)")
     parser.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/ngsim")
+    parser.add_argument("--no-tiles", action="store_true",
+                        help="an area of several map ids (US-101) trains without a map, not on its tiled sections")
     parser.add_argument("--out", type=Path, help="write the report(s) as JSON here")
     parser.add_argument("--held-out-scene", default="biwi_eth", help="ETH/UCY: the scene evaluated on")
     parser.add_argument("--keep", type=Path, help="run in this directory and keep it (the service's home, bundles "
@@ -114,11 +122,11 @@ def main() -> None:
             if args.area == "ethucy":
                 first, bundle_id = run_pedestrian_area(c, args.data, tmp, body, args.held_out_scene)
             else:
-                first, bundle_id = run_area(c, args.area, args.data, tmp, body)
+                first, bundle_id = run_area(c, args.area, args.data, tmp, body, not args.no_tiles)
             reports = {args.area: first}
             if args.then:
                 warm = {**body, "warm_start_bundle_id": bundle_id}
-                reports[args.then], _ = run_area(c, args.then, args.data, tmp, warm)
+                reports[args.then], _ = run_area(c, args.then, args.data, tmp, warm, not args.no_tiles)
     for area, report in reports.items():
         print(f"\n## {area} (bundle v{report['bundle_version']})\n")
         for table in report_tables(report):

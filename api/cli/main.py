@@ -46,11 +46,13 @@ def import_commonroad(
     files: list[Path] = typer.Argument(..., exists=True, dir_okay=False, help="CommonRoad 2020a XML(.gz) files"),
     out: Path = typer.Option(..., "--out", help="Output directory"),
     encoding: str = typer.Option("json", help="Message encoding of the logs: json or protobuf"),
+    tile_as: str | None = typer.Option(None, "--tile-as", help="One area of this name instead, its map holding "
+                                       "every map id as a section side by side (disjoint road sections)"),
 ) -> None:
     """Scenarios → one area map per map id (aligned to one frame) plus one log per scenario."""
     from core.importers.commonroad_scenarios import import_commonroad as run
 
-    for area in run(sorted(files), out, encoding=encoding):
+    for area in run(sorted(files), out, encoding=encoding, tiled_area=tile_as):
         separate = [g for g in area.overlap_groups if len(g) == 1]
         typer.echo(f"{area.map_id}: map {area.map_path}, {len(area.scenarios)} logs in {area.directory / 'logs'}")
         typer.echo(f"  {len(area.overlap_groups)} overlap groups ({len(separate)} scenarios share no vehicle with "

@@ -10,6 +10,12 @@ that frame. Layout written under `out_dir`:
     <map_id>/alignment.json         reference scenario and each scenario's solved offset and residual
     <map_id>/overlap_groups.json    scenarios that share vehicles, to keep on one side of a data split
 
+With `tiled_area`, every map id becomes one section of a single area of that name instead: its map lays
+the sections side by side along x, each TILE_GAP_M past the last one's end, with lane ids prefixed by
+the map id, and each section's logs are shifted with it. That is for recordings of disjoint road
+sections, each in its own frame (NGSIM US-101: 27 sections): one area, one map frame, and every vehicle
+on its own section's lanes, farther from any other section than a model looks (core.models.scene).
+
 Every input is read, aligned and converted before anything is written, and each area directory is
 published whole (core.importers.staging), so bad input leaves `out_dir` as it was.
 """
@@ -19,7 +25,7 @@ from __future__ import annotations
 import itertools
 import json
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,11 +45,13 @@ from core.logs.contract import DriveLog, LogMetadata, Obstacle, PerceptionFrame,
 from core.logs.validate import DEFAULT_TOPICS, validate_log
 from core.logs.writer import write_log
 from core.maps.commonroad import parse_commonroad_map
-from core.maps.json_format import dump_lane_graph_json
+from core.maps.json_format import dump_lane_graph_json, parse_lane_graph_json
+from core.maps.model import Crosswalk, Junction, Lane, LaneGraph
 
 # Timestamps are step * time step from zero: CommonRoad scenarios carry no wall-clock time, and a made-up
 # epoch would look like information. Logs of one area therefore share a time axis only per scenario.
 EPOCH_NS = 0
+TILE_GAP_M = 1000.0  # between tiled sections: beyond every radius a model reads (core/models/scene/config.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,11 +106,18 @@ def import_commonroad(
     topics: Topics = DEFAULT_TOPICS,
     vehicle_id: str = "ngsim",
     overlap: OverlapConfig = DEFAULT_OVERLAP,
+    tiled_area: str | None = None,
 ) -> list[ImportedArea]:
-    """Import scenario files (gzipped or plain XML) into one area per map id, sorted by map id."""
+    """Import scenario files (gzipped or plain XML) into one area per map id, sorted by map id; or, with
+    `tiled_area`, into one area of that name whose map holds every map id as a section (module doc)."""
     if encoding not in ("json", "protobuf"):
         raise ConfigError("log encoding must be 'json' or 'protobuf'", encoding=encoding)
     by_area = _group_by_map_id([read_scenario(Path(f)) for f in files])
+    if tiled_area is not None:
+        if not tiled_area or "/" in tiled_area or tiled_area.startswith("."):
+            raise ConfigError("tiled area name must be a plain directory name", tiled_area=tiled_area)
+        plan = _tile([_plan_area(m, by_area[m], vehicle_id, overlap, topics) for m in sorted(by_area)], tiled_area)
+        return [_write_area(plan, Path(out_dir), encoding, topics)]
     plans = [_plan_area(m, by_area[m], vehicle_id, overlap, topics) for m in sorted(by_area)]
     return [_write_area(plan, Path(out_dir), encoding, topics) for plan in plans]
 
@@ -166,6 +181,49 @@ def _plan_area(
     id_groups = _track_id_groups(scenarios)
     overlap_doc["track_id_groups"] = id_groups
     return _AreaPlan(map_id, map_json, scenarios, translations, logs, overlap_doc, groups, id_groups)
+
+
+def _tile(plans: list[_AreaPlan], name: str) -> _AreaPlan:
+    """One plan of the sections `plans`, side by side along x (module doc)."""
+    lanes: dict[str, Lane] = {}
+    junctions: dict[str, Junction] = {}
+    crosswalks: dict[str, Crosswalk] = {}
+    scenarios, translations, logs, groups, id_groups, pairs = [], [], [], [], [], []
+    x_end = None
+    for plan in plans:
+        graph = parse_lane_graph_json(plan.map_json)
+        points = np.concatenate([lane.centerline for lane in graph.lanes.values()])
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        shift = np.array([0.0 if x_end is None else x_end + TILE_GAP_M - lo[0], -lo[1]])
+        x_end = hi[0] + shift[0]
+        prefix = f"{plan.map_id}/"
+        lanes.update({prefix + k: _shifted_lane(v, prefix, shift) for k, v in graph.lanes.items()})
+        junctions.update({prefix + k: Junction(prefix + k, v.polygon + shift) for k, v in graph.junctions.items()})
+        crosswalks.update({prefix + k: Crosswalk(prefix + k, v.polygon + shift) for k, v in graph.crosswalks.items()})
+        for scenario, t in zip(plan.scenarios, plan.translations, strict=True):
+            moved = replace(t, offset_m=(t.offset_m[0] + float(shift[0]), t.offset_m[1] + float(shift[1])))
+            scenarios.append(scenario)
+            translations.append(moved)
+            logs.append(scenario_to_log(scenario, moved.offset_m, name, plan.logs[0].metadata.vehicle_id))
+        groups += plan.overlap_groups
+        id_groups += plan.track_id_groups
+        pairs += plan.overlap_doc["shared_pairs"]
+    doc = {**plans[0].overlap_doc, "groups": groups, "shared_pairs": pairs, "track_id_groups": id_groups}
+    map_json = dump_lane_graph_json(LaneGraph(lanes, junctions, crosswalks))
+    return _AreaPlan(name, map_json, scenarios, translations, logs, doc, groups, id_groups)
+
+
+def _shifted_lane(lane: Lane, prefix: str, shift: np.ndarray) -> Lane:
+    def named(lane_id: str | None) -> str | None:
+        return None if lane_id is None else prefix + lane_id
+
+    return replace(
+        lane, id=prefix + lane.id, centerline=lane.centerline + shift,
+        predecessors=[prefix + p for p in lane.predecessors], successors=[prefix + p for p in lane.successors],
+        left_neighbor=named(lane.left_neighbor), right_neighbor=named(lane.right_neighbor),
+        junction_id=named(lane.junction_id),
+        left_boundary=None if lane.left_boundary is None else lane.left_boundary + shift,
+        right_boundary=None if lane.right_boundary is None else lane.right_boundary + shift)
 
 
 def _overlap(

@@ -198,3 +198,35 @@ def test_unknown_encoding_is_a_config_error(tmp_path: Path):
     with pytest.raises(ConfigError):
         import_commonroad([], tmp_path / "out", encoding="yaml")
     assert import_commonroad([], tmp_path / "out") == []
+
+
+def test_sections_of_several_map_ids_tile_into_one_area_each_vehicle_on_its_own_lanes(tmp_path: Path):
+    """Disjoint road sections in their own frames (NGSIM US-101) become one area: the map lays them side
+    by side, lane ids prefixed by the map id, and every log is shifted with its section."""
+    from core.importers.commonroad_scenarios import TILE_GAP_M
+    from core.maps.index import MapIndex
+
+    a = write_scenario(tmp_path / "in", "ZAM_Road-1_1_T-1", [straight_obstacle("1", 5.0, 0.0, 10.0, range(20))])
+    b = write_scenario(tmp_path / "in", "ZAM_Road-2_1_T-1", [straight_obstacle("1", 5.0, 0.0, 10.0, range(20))])
+    areas = import_commonroad([b, a], tmp_path / "out", tiled_area="road")
+    assert [x.map_id for x in areas] == ["road"] and sorted(p.name for p in (tmp_path / "out").iterdir()) == ["road"]
+    area = areas[0]
+    graph = parse_lane_graph_json(area.map_path.read_bytes())
+    assert sorted(graph.lanes) == ["ZAM_Road-1/10", "ZAM_Road-1/11", "ZAM_Road-2/10", "ZAM_Road-2/11"]
+    for lane_id, lane in graph.lanes.items():  # relations stay within the section
+        related = lane.successors + lane.predecessors + [lane.left_neighbor, lane.right_neighbor]
+        assert all(r.split("/")[0] == lane_id.split("/")[0] for r in related if r is not None)
+    assert any(lane.left_neighbor or lane.right_neighbor or lane.successors for lane in graph.lanes.values())
+    first_end = max(graph.lanes[k].centerline[:, 0].max() for k in graph.lanes if k.startswith("ZAM_Road-1/"))
+    second_start = min(graph.lanes[k].centerline[:, 0].min() for k in graph.lanes if k.startswith("ZAM_Road-2/"))
+    assert second_start - first_end == pytest.approx(TILE_GAP_M)
+    index = MapIndex(graph)
+    for scenario in area.scenarios:
+        section = scenario.benchmark_id.rsplit("_", 2)[0]
+        track = read_log(scenario.log_path).frames[5].obstacles[0]
+        # The vehicle sits on its own section's lane, as it did in its own frame.
+        nearest = index.nearest_lanes(track.x, track.y, max_distance_m=2.0)
+        assert nearest and nearest[0].lane_id.startswith(section + "/")
+    assert read_log(area.scenarios[0].log_path).metadata.area == "road"
+    with pytest.raises(ConfigError, match="tiled area name"):
+        import_commonroad([a], tmp_path / "out2", tiled_area="../x")
