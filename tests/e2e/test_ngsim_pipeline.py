@@ -218,7 +218,10 @@ def _check_replay_equals_report(archive: Path, log_path: Path, report: dict, tmp
 
 
 def _example_input(spec: dict) -> np.ndarray:
-    shape = [2 if d == "batch" else int(d) for d in spec["shape"]]
+    # Named axes are dynamic: the batch, and the scene model's distinct lane pieces.
+    shape = [2 if d == "batch" else 3 if isinstance(d, str) and not d.isdigit() else int(d) for d in spec["shape"]]
     if spec["dtype"] == "bool":
         return np.ones(shape, dtype=bool)
+    if spec["dtype"] == "int64":
+        return np.zeros(shape, dtype=np.int64)  # indices: piece 0 exists whatever the axis' length
     return np.random.default_rng(0).random(shape, dtype=np.float32)
