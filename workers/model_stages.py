@@ -13,6 +13,7 @@ from core.logs.tracks import tracks_from_log
 from core.models.base import PredictionModel, TrainingData
 from core.pipeline import indirect, steps
 from core.pipeline.samples import sample_document
+from core.raster.errors import StaticLayerTooLarge
 from core.raster.source import SceneRasterSource
 from storage import artifact_keys
 from storage import repositories as repo
@@ -137,8 +138,15 @@ def _samples(ctx: StageContext, models: dict[str, PredictionModel], tuned: dict[
         return sample_document(ctx.cfg, models, data, None, RASTER_CONFIG)
     logs = eval_logs()
     # The rows' own raster source where a semantic-map model made one; else one over the same layer.
-    rasters = data.rasters or SceneRasterSource(static_layer(ctx.blobs, amap.sha256, amap.graph, RASTER_CONFIG),
-                                                RASTER_CONFIG, [tracks_from_log(log) for log in logs])
+    rasters = data.rasters
+    if rasters is None:
+        try:
+            layer = static_layer(ctx.blobs, amap.sha256, amap.graph, RASTER_CONFIG)
+            rasters = SceneRasterSource(layer, RASTER_CONFIG, [tracks_from_log(log) for log in logs])
+        except StaticLayerTooLarge:
+            # A map larger than one layer (e.g. road sections tiled side by side) draws its samples without
+            # the picture, and the document says so ("missing"), rather than failing the evaluation.
+            rasters = None
     cost = tuned.get("tuning", {}).get("trajectory_cost", {})
     weights = indirect.weights_from_tuning(cost)["tuned"] if "weights" in cost else None
     return sample_document(ctx.cfg, models, data, rasters, RASTER_CONFIG, lane_geometry(amap.index), weights, logs)
