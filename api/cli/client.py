@@ -45,6 +45,18 @@ class FleetcastClient:
     def areas(self) -> list[dict]:
         return self.get("/v1/areas")
 
+    def area(self, name: str) -> dict:
+        return self.get(f"/v1/areas/{name}")
+
+    def create_area(self, body: dict[str, Any]) -> dict:
+        return self.post("/v1/areas", body)
+
+    def maps(self, area: str) -> list[dict]:
+        return self.get(f"/v1/areas/{area}/maps")
+
+    def map_version(self, area: str, version: int) -> dict:
+        return self.get(f"/v1/areas/{area}/maps/{version}")
+
     def ensure_area(self, name: str, geofence: list[list[float]], origin: tuple[float, float],
                     description: str = "") -> dict:
         resp = self.http.get(f"/v1/areas/{name}")
@@ -63,19 +75,30 @@ class FleetcastClient:
         return self.wait_map(area, row["version"], timeout_s) if wait else row
 
     def wait_map(self, area: str, version: int, timeout_s: float = 600.0) -> dict:
+        """The version once valid; ClientError with the reason if it was rejected."""
+        row = self.wait_map_settled(area, version, timeout_s)
+        if row["status"] == "rejected":
+            raise ClientError(f"map version {version} was rejected: {row['reason']}", area=area, version=version)
+        return row
+
+    def wait_map_settled(self, area: str, version: int, timeout_s: float = 600.0) -> dict:
+        """The version once a worker has validated it, valid or rejected."""
         deadline = time.monotonic() + timeout_s
         while True:
-            row = self.get(f"/v1/areas/{area}/maps/{version}")
-            if row["status"] == "valid":
+            row = self.map_version(area, version)
+            if row["status"] in ("valid", "rejected"):
                 return row
-            if row["status"] == "rejected":
-                raise ClientError(f"map version {version} was rejected: {row['reason']}", area=area,
-                                  version=version)
             if time.monotonic() > deadline:
                 raise ClientError("map still not validated", area=area, version=version, status=row["status"])
             time.sleep(0.3)
 
     # Logs
+    def logs(self, area: str, status: str | None = None) -> list[dict]:
+        return self.get(f"/v1/areas/{area}/logs", params={"status": status} if status else None)
+
+    def log(self, area: str, log_id: str) -> dict:
+        return self.get(f"/v1/areas/{area}/logs/{log_id}")
+
     def upload_log(self, area: str, path: Path, on_progress: Callable[[int], None] | None = None,
                    chunk_bytes: int = 1024 * 1024, **topics: str) -> dict:
         """Stream the file; `on_progress` gets the bytes sent so far after each chunk."""
@@ -99,11 +122,23 @@ class FleetcastClient:
     def start_job(self, area: str, **spec: Any) -> dict:
         return self.post(f"/v1/areas/{area}/jobs", {k: v for k, v in spec.items() if v is not None})
 
+    def jobs(self, area: str) -> list[dict]:
+        return self.get(f"/v1/areas/{area}/jobs")
+
+    def job(self, job_id: str) -> dict:
+        return self.get(f"/v1/jobs/{job_id}")
+
+    def cancel_job(self, job_id: str) -> dict:
+        return self.post(f"/v1/jobs/{job_id}/cancel")
+
+    def retry_job(self, job_id: str) -> dict:
+        return self.post(f"/v1/jobs/{job_id}/retry")
+
     def follow_job(self, job_id: str, on_update: Callable[[dict], None] | None = None,
                    timeout_s: float = 3600.0, poll_s: float = 0.5) -> dict:
         deadline = time.monotonic() + timeout_s
         while True:
-            job = self.get(f"/v1/jobs/{job_id}")
+            job = self.job(job_id)
             if on_update:
                 on_update(job)
             if job["state"] in ("succeeded", "failed", "cancelled"):

@@ -12,8 +12,6 @@ from api.cli.client import FleetcastClient
 from api.cli.render import JobProgressDisplay, console, print_report, upload_progress
 from storage.settings import get_settings
 
-jobs_app = typer.Typer(help="Start jobs.", no_args_is_help=True)
-
 URL = typer.Option(None, "--url", envvar="FLEETCAST_URL", help="Server URL [default: http://127.0.0.1:8000]")
 KEY = typer.Option(None, "--key", envvar="FLEETCAST_API_KEY",
                    help="API key [default: the local admin key of `fleetcast serve`]")
@@ -24,12 +22,6 @@ def client(url: str | None, key: str | None) -> FleetcastClient:
         path = get_settings().bootstrap_admin_key_file
         key = path.read_text().strip() if path and path.exists() else None
     return FleetcastClient(url or os.environ.get("FLEETCAST_URL", "http://127.0.0.1:8000"), key)
-
-
-def areas(url: str | None = URL, key: str | None = KEY) -> None:
-    """List the areas this key can see."""
-    for a in client(url, key).areas():
-        console.print(f"{a['name']:<20} {a['description']}")
 
 
 def upload(
@@ -60,29 +52,6 @@ def follow(c: FleetcastClient, job_id: str) -> dict:
     reason = f" — {job['reason']}" if job["reason"] else ""
     console.print(f"job {job_id}: [{colour}]{job['state']}[/{colour}]{reason}")
     return job
-
-
-@jobs_app.command("start")
-def jobs_start(
-    area: str = typer.Argument(...),
-    models: list[str] = typer.Option(None, "--model", help="Model name (repeatable)"),
-    eval_log: list[str] = typer.Option(None, "--eval-log", help="Held-out log id (repeatable)"),
-    config: str = typer.Option("{}", help="Config overrides as JSON"),
-    warm_start: str = typer.Option(None, "--warm-start", help="Bundle id of another area to start from"),
-    base_area: list[str] = typer.Option(None, "--base-area",
-                                        help="Another area whose valid logs join training: a base bundle (repeatable)"),
-    follow_it: bool = typer.Option(True, "--follow/--no-follow"), url: str | None = URL, key: str | None = KEY,
-) -> None:
-    """Start a job on the area's valid logs and follow its progress."""
-    c = client(url, key)
-    job = c.start_job(area, models=models or None, eval_log_ids=eval_log or None, config=json.loads(config),
-                      warm_start_bundle_id=warm_start, base_areas=base_area or None)
-    console.print(f"job {job['id']} queued: {len(job['train_log_ids'])} training log(s), "
-                  f"{len(job['eval_log_ids'])} held out")
-    if follow_it:
-        job = follow(c, job["id"])
-        if job["state"] != "succeeded":
-            raise typer.Exit(1)
 
 
 def status(job_id: str = typer.Argument(...), url: str | None = URL, key: str | None = KEY) -> None:

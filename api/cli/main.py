@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from api.cli import client_cmds, demo, server
+from api.cli import client_cmds, demo, resource_cmds, server
 
 app = typer.Typer(help="Fleetcast: prediction training-as-a-service for autonomous-driving fleets.",
                   no_args_is_help=True, pretty_exceptions_show_locals=False)
@@ -17,9 +17,11 @@ app.command()(server.serve)
 app.command()(server.worker)
 app.command()(server.migrate)
 app.add_typer(server.keys_app, name="keys")
-app.command()(client_cmds.areas)
+app.add_typer(resource_cmds.areas_app, name="areas")
+app.add_typer(resource_cmds.maps_app, name="maps")
+app.add_typer(resource_cmds.logs_app, name="logs")
 app.command()(client_cmds.upload)
-app.add_typer(client_cmds.jobs_app, name="jobs")
+app.add_typer(resource_cmds.jobs_app, name="jobs")
 app.command()(client_cmds.status)
 app.command()(client_cmds.pull)
 app.command("signing-keys")(client_cmds.signing_keys)
