@@ -66,7 +66,8 @@ class MapVersionPublic(BaseModel):
     reason: str | None
     source_format: str | None  # detected by validation when the upload did not name it
     sha256: str
-    summary: dict[str, Any]  # counts and extent; empty until the version is valid
+    summary: dict[str, Any]  # counts, extent and the import report; empty until the version is valid
+    import_options: dict[str, Any] | None = None  # as given with the upload (strict, projection, offsets)
     created_at: datetime
 
 

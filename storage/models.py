@@ -51,6 +51,8 @@ class MapVersion(Base):
     status: Mapped[str] = mapped_column(String(16), default="received")
     reason: Mapped[str | None] = mapped_column(Text, default=None)
     source_key: Mapped[str | None] = mapped_column(String(512), default=None)  # the upload as it was sent
+    # core.maps.import_options.MapImportOptions as given with the upload (None: the defaults).
+    import_options: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
     # The lane graph normalised to the JSON format; set once the version is valid.
     blob_key: Mapped[str | None] = mapped_column(String(512), default=None)
     summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)

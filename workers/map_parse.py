@@ -6,8 +6,9 @@ cost of a hostile one is bounded and given back when the child exits: its addres
 and the worker that spawned it neither grows nor stalls. The element-count limits of core/maps/limits.py
 reject the usual bombs with a clear reason long before either cap is reached.
 
-Run as `python -m workers.map_parse SOURCE OUT FORMAT MEMORY_MIB`: it writes the normalised lane graph to
-OUT and prints one JSON line, {"format", "summary"} or {"rejected": reason}.
+Run as `python -m workers.map_parse SOURCE OUT FORMAT MEMORY_MIB OPTIONS_JSON`: it writes the normalised lane
+graph to OUT and prints one JSON line, {"format", "summary"} or {"rejected": reason}. The summary carries
+the import report (what a tolerant import repaired or skipped).
 """
 
 from __future__ import annotations
@@ -36,13 +37,15 @@ class MapRejection:
     reason: str
 
 
-def parse_map_file(source: Path, out: Path, fmt: str | None, memory_mib: int,
-                   timeout_s: float) -> ParsedMap | MapRejection:
-    """Parse `source` in a child process; the normalised lane graph goes through `out`."""
+def parse_map_file(source: Path, out: Path, fmt: str | None, memory_mib: int, timeout_s: float,
+                   options: dict[str, Any] | None = None) -> ParsedMap | MapRejection:
+    """Parse `source` in a child process (with MapImportOptions as a dict); the normalised lane graph
+    goes through `out`."""
     # One thread for the numeric libraries: the child must not claim the worker's cores, and every BLAS
     # thread reserves address space of its own.
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "workers.map_parse", str(source), str(out), fmt or "", str(memory_mib)]
+    cmd = [sys.executable, "-m", "workers.map_parse", str(source), str(out), fmt or "", str(memory_mib),
+           json.dumps(options or {})]
     try:
         done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
     except subprocess.TimeoutExpired:
@@ -59,20 +62,22 @@ def parse_map_file(source: Path, out: Path, fmt: str | None, memory_mib: int,
     return ParsedMap(result["format"], result["summary"], out.read_bytes())
 
 
-def _child(source: str, out: str, fmt: str, memory_mib: int) -> dict[str, Any]:
+def _child(source: str, out: str, fmt: str, memory_mib: int, options_json: str) -> dict[str, Any]:
     limit = memory_mib * 1024 * 1024
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     from core.errors import FleetcastError
-    from core.maps.io import detect_format, load_map, map_summary
+    from core.maps.io import ImportReport, MapImportOptions, detect_format, load_map, map_summary
     from core.maps.json_format import dump_lane_graph_json
 
     try:
+        options = MapImportOptions.from_dict(json.loads(options_json))
+        report = ImportReport()
         data = Path(source).read_bytes()
         detected = fmt or detect_format(data)
-        graph = load_map(data, detected)
+        graph = load_map(data, detected, options, report)
         del data
         Path(out).write_bytes(dump_lane_graph_json(graph))
-        return {"format": detected, "summary": map_summary(graph)}
+        return {"format": detected, "summary": {**map_summary(graph), "import_report": report.as_dict()}}
     except FleetcastError as e:
         return {"rejected": str(e)}
     except MemoryError:
@@ -80,4 +85,4 @@ def _child(source: str, out: str, fmt: str, memory_mib: int) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(_child(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]))))
+    print(json.dumps(_child(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5])))

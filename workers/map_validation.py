@@ -33,13 +33,13 @@ def validate_map(self: Task, map_id: str) -> None:
         if not repo.claim_map_validation(s, map_id):
             return  # already decided by an earlier delivery
         row = repo.map_by_id(s, map_id)
-        area_id, source_key, fmt = row.area_id, row.source_key, row.source_format
+        area_id, source_key, fmt, options = row.area_id, row.source_key, row.source_format, row.import_options
     store = get_blob_store()
     fd, out_name = owned_tempfile(upload_spool_dir(settings.home_dir), "map-")
     try:
         with store.local_copy(source_key) as source:
             outcome = parse_map_file(source, Path(out_name), fmt, settings.map_parse_memory_mib,
-                                     settings.map_parse_timeout_s)
+                                     settings.map_parse_timeout_s, options)
         if isinstance(outcome, MapRejection):
             _decide(map_id, "rejected", outcome.reason)
             return

@@ -66,10 +66,12 @@ class FleetcastClient:
                                        "origin_lat": origin[0], "origin_lon": origin[1]})
 
     def upload_map(self, area: str, path: Path, fmt: str | None = None, wait: bool = True,
-                   timeout_s: float = 600.0) -> dict:
-        """Upload a map file; with `wait`, poll until a worker has validated it, and raise ClientError
-        with the reason if it was rejected."""
+                   timeout_s: float = 600.0, **options: Any) -> dict:
+        """Upload a map file, with import options (strict, projection, offset_x, offset_y) where given;
+        with `wait`, poll until a worker has validated it, and raise ClientError with the reason if it
+        was rejected."""
         params = {"format": fmt} if fmt else {}
+        params |= {k: str(v).lower() if isinstance(v, bool) else v for k, v in options.items() if v is not None}
         with open(path, "rb") as fh:
             row = self._check(self.http.put(f"/v1/areas/{area}/map", content=fh, params=params)).json()
         return self.wait_map(area, row["version"], timeout_s) if wait else row

@@ -151,7 +151,10 @@ def _map_line(m: dict) -> str:
         line += f": {m['reason']}"
     summary = m.get("summary") or {}
     if summary:
-        line += " · " + ", ".join(f"{k} {v}" for k, v in summary.items() if isinstance(v, int | float))
+        line += " · " + ", ".join(f"{k} {v:g}" for k, v in summary.items() if isinstance(v, int | float))
+    counts = summary.get("import_report", {}).get("counts", {})
+    if any(counts.values()):
+        line += f" · {counts.get('repaired', 0)} repaired, {counts.get('skipped', 0)} skipped"
     return line
 
 
@@ -161,20 +164,39 @@ def maps_put(
     file: Path = typer.Argument(..., exists=True, dir_okay=False,
                                 help="Fleetcast JSON lane graph, CommonRoad XML(.gz) or Lanelet2 OSM"),
     fmt: str | None = typer.Option(None, "--format", help="fleetcast-json, commonroad or lanelet2 [default: detected]"),
+    strict: bool = typer.Option(False, help="Reject the map where an element needs repairing or skipping"),
+    projection: str | None = typer.Option(None, help="Lanelet2 lat/lon: a proj string, EPSG:326xx or WKT"),
+    offset_x: float | None = typer.Option(None, help="Metres subtracted from the projected x"),
+    offset_y: float | None = typer.Option(None, help="Metres subtracted from the projected y"),
     wait: bool = typer.Option(True, help="Wait until a worker has validated it"),
     as_json: bool = JSON, url: str | None = URL, key: str | None = KEY,
 ) -> None:
-    """Upload a new map version; with --wait (the default), exit 1 if it is rejected."""
+    """Upload a new map version; with --wait (the default), print what a tolerant import repaired or
+    skipped, and exit 1 if the map is rejected."""
     c = client(url, key)
-    row = c.upload_map(area, file, fmt, wait=False)
+    row = c.upload_map(area, file, fmt, wait=False, strict=strict or None, projection=projection,
+                       offset_x=offset_x, offset_y=offset_y)
     if wait:
         row = c.wait_map_settled(area, row["version"])
     if as_json:
         _emit(row)
     else:
         console.print(f"{file.name} → {area} map {_map_line(row)}")
+        _print_import_report(row)
     if row["status"] == "rejected":
         raise typer.Exit(1)
+
+
+def _print_import_report(row: dict) -> None:
+    report = (row.get("summary") or {}).get("import_report") or {}
+    for entry in report.get("repaired", []):
+        console.print(f"  repaired {entry['element']} {entry['id']}: {entry['repair']}")
+    for entry in report.get("skipped", []):
+        console.print(f"  skipped {entry['element']} {entry['id']}: {entry['reason']}")
+    counts = report.get("counts", {})
+    listed = len(report.get("repaired", [])) + len(report.get("skipped", []))
+    if sum(counts.values()) > listed:
+        console.print(f"  … {sum(counts.values()) - listed} more (fleetcast maps show --json)")
 
 
 @maps_app.command("list")
@@ -197,7 +219,8 @@ def maps_show(area: str = typer.Argument(...), version: int = typer.Argument(...
     if as_json:
         return _emit(row)
     console.print(f"{area} map {_map_line(row)}")
-    console.print(f"  sha256 {row['sha256']}, uploaded {row['created_at'][:19]}")
+    console.print(f"  sha256 {row['sha256']}, uploaded {row['created_at'][:19]}, options {row.get('import_options')}")
+    _print_import_report(row)
 
 
 # Logs

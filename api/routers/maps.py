@@ -14,6 +14,7 @@ from api.schemas import MapVersionPublic
 from api.services.ingest_limit import ingest_limiter
 from api.services.maps import register_map
 from api.services.uploads import spool_upload
+from core.maps.import_options import MAX_PROJECTION_CHARS, MapImportOptions
 from core.maps.limits import MAX_MAP_BYTES
 from storage import repositories as repo
 from storage.blobs import get_blob_store
@@ -34,12 +35,23 @@ MapFormat = Literal["fleetcast-json", "commonroad", "lanelet2"]
 async def upload_map(
     area: str, request: Request, response: Response, principal: PrincipalDep, settings: SettingsDep,
     format: Annotated[MapFormat | None, Query(description="Source format; detected when omitted")] = None,
+    strict: Annotated[bool, Query(description="Reject the whole map where an element needs repairing or skipping "
+                                              "(default: repair or skip it and list it in the import report)")] = False,
+    projection: Annotated[str | None, Query(min_length=1, max_length=MAX_PROJECTION_CHARS,
+                                            description="CRS of a Lanelet2 map's lat/lon nodes: a proj string, "
+                                                        "EPSG:326xx (UTM) or WKT")] = None,
+    offset_x: Annotated[float, Query(allow_inf_nan=False, ge=-1e8, le=1e8,
+                                     description="Metres subtracted from the projected x")] = 0.0,
+    offset_y: Annotated[float, Query(allow_inf_nan=False, ge=-1e8, le=1e8,
+                                     description="Metres subtracted from the projected y")] = 0.0,
 ) -> MapVersion:
     """Upload a map version: Fleetcast JSON lane graph, CommonRoad XML 2020a (optionally gzipped) or
     Lanelet2 OSM. The version is `received`; a worker parses and validates it, and it becomes `valid` or
     `rejected` with the reason naming the element. Poll the version. Jobs use the newest valid version,
-    so a rejected upload leaves the area's map as it was."""
+    so a rejected upload leaves the area's map as it was. What a tolerant import repaired or skipped is
+    the valid version's `summary.import_report`."""
     principal.require("admin", "uploader")
+    options = MapImportOptions(strict=strict, projection=projection, offset_x=offset_x, offset_y=offset_y)
     area_id = await run_in_threadpool(_visible_area_id, principal, area)
     # Streamed to disk, never held in memory; the API parses nothing (docs/map-format.md, "Limits").
     path, sha, size = await spool_upload(request.stream(), settings.home_dir, MAX_MAP_BYTES,
@@ -47,7 +59,7 @@ async def upload_map(
     try:
         if size == 0:
             raise ApiError(400, "empty_body", "the request body must hold the map file")
-        row, created = await run_in_threadpool(register_map, area_id, path, sha, format)
+        row, created = await run_in_threadpool(register_map, area_id, path, sha, format, options)
     finally:
         path.unlink(missing_ok=True)
     if not created:

@@ -8,6 +8,7 @@ from pathlib import Path
 from sqlalchemy.exc import IntegrityError
 
 from api.services.queueing import enqueue_validation
+from core.maps.import_options import MapImportOptions
 from storage import artifact_keys
 from storage import repositories as repo
 from storage.blobs import get_blob_store
@@ -16,15 +17,18 @@ from storage.models import MapVersion
 from workers.pipeline import enqueue_map_validation
 
 
-def register_map(area_id: str, spool: Path, sha: str, fmt: str | None) -> tuple[MapVersion, bool]:
+def register_map(area_id: str, spool: Path, sha: str, fmt: str | None,
+                 options: MapImportOptions | None = None) -> tuple[MapVersion, bool]:
     """Store the upload and record it as a `received` version; returns (version, created).
 
-    The same bytes as the newest version give that version back. If it was rejected, or its validation
-    could not be queued, it is validated again under the format given now (the reason may have been the
-    format, or a storage failure), so no version is ever stuck."""
+    The same bytes with the same import options as the newest version give that version back. If it
+    was rejected, or its validation could not be queued, it is validated again under the format given
+    now (the reason may have been the format, or a storage failure), so no version is ever stuck."""
+    options_dict = (options or MapImportOptions()).as_dict()
     with session_scope() as s:
         newest = repo.newest_map_version(s, area_id)
-        if newest is not None and newest.sha256 == sha:
+        if newest is not None and newest.sha256 == sha and \
+                MapImportOptions.from_dict(newest.import_options).as_dict() == options_dict:
             if newest.status in ("rejected", "received"):
                 newest.status, newest.reason, newest.source_format = "received", None, fmt
                 s.commit()
@@ -38,7 +42,7 @@ def register_map(area_id: str, spool: Path, sha: str, fmt: str | None) -> tuple[
         try:
             with session_scope() as s:
                 row = MapVersion(area_id=area_id, version=repo.next_map_version(s, area_id), source_format=fmt,
-                                 sha256=sha, source_key=key, status="received")
+                                 sha256=sha, source_key=key, status="received", import_options=options_dict)
                 s.add(row)
             break
         except IntegrityError:

@@ -9,6 +9,7 @@ import numpy as np
 from core.errors import MapImportError
 from core.maps.commonroad import parse_commonroad_map
 from core.maps.geometry import cumulative_arclength
+from core.maps.import_options import ImportReport, MapImportOptions
 from core.maps.json_format import parse_lane_graph_json
 from core.maps.lanelet2 import parse_lanelet2_osm
 from core.maps.model import LaneGraph
@@ -18,11 +19,15 @@ from core.maps.xml_input import GZIP_MAGIC, gunzip_head, root_element_name
 FORMATS = ("fleetcast-json", "commonroad", "lanelet2")
 _ROOT_TO_FORMAT = {"commonRoad": "commonroad", "osm": "lanelet2"}
 
-__all__ = ["FORMATS", "detect_format", "load_map", "map_summary", "validate_lane_graph"]
+__all__ = ["FORMATS", "ImportReport", "MapImportOptions", "detect_format", "load_map", "map_summary",
+           "validate_lane_graph"]
 
 
-def load_map(data: bytes, fmt: str | None = None) -> LaneGraph:
-    """Parse and validate a map; `fmt` is one of FORMATS, or None to detect it from the content."""
+def load_map(data: bytes, fmt: str | None = None, options: MapImportOptions | None = None,
+             report: ImportReport | None = None) -> LaneGraph:
+    """Parse and validate a map; `fmt` is one of FORMATS, or None to detect it from the content. The
+    options and the report concern what a source can get wrong: today Lanelet2's (the other formats
+    are read strictly, and a projection applies to lat/lon nodes only)."""
     if fmt is None:
         fmt = detect_format(data)
     if fmt == "fleetcast-json":
@@ -30,7 +35,7 @@ def load_map(data: bytes, fmt: str | None = None) -> LaneGraph:
     if fmt == "commonroad":
         return parse_commonroad_map(data)
     if fmt == "lanelet2":
-        return parse_lanelet2_osm(data)
+        return parse_lanelet2_osm(data, options=options, report=report)
     raise MapImportError("unknown map format", format=fmt, supported=", ".join(FORMATS))
 
 

@@ -4,6 +4,10 @@ Read: nodes (lat/lon, or local_x/local_y tags), ways, relations of type=lanelet 
 optional centerline way, subtype, one_way, speed_limit) and type=multipolygon with subtype=crosswalk.
 Topology follows Lanelet2's own rules: B follows A where A's bounds end at the nodes where B's begin;
 lanelets sharing a bound way are neighbours. Regulatory elements are ignored; Lanelet2 has no junctions.
+
+Real maps are imperfect, so the import is tolerant unless `MapImportOptions.strict`: a bound split over
+several ways that chain end to end is joined, a lanelet that cannot be repaired is skipped, and both
+are listed in the ImportReport with the element and the reason. Strict mode rejects the map instead.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import pyproj
 
 from core.errors import MapImportError
 from core.maps.geometry import midline_and_width, signed_side
+from core.maps.import_options import ImportReport, MapImportOptions
 from core.maps.model import Crosswalk, Lane, LaneGraph
 from core.maps.validate import validate_lane_graph
 from core.maps.xml_input import local_name, parse_float, parse_xml
@@ -53,19 +58,27 @@ class _Lanelet:
     right: _Bound
 
 
-def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None) -> LaneGraph:
+class _Unusable(MapImportError):
+    """An element the tolerant import skips (and the strict one rejects the map for)."""
+
+
+def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
+                       options: MapImportOptions | None = None, report: ImportReport | None = None) -> LaneGraph:
     """The lane graph of a Lanelet2 OSM map. Lane ids are the lanelet relation ids.
 
-    lat/lon nodes are projected with a transverse Mercator centred on `origin` (lat, lon), else on the
-    map's <geoReference> +lat_0/+lon_0, else on the first node. Nodes that all carry local_x/local_y
-    tags are used as they are (metres); `origin` then only records where that frame sits on the globe.
+    lat/lon nodes are projected with `options.projection` where given, else with a transverse Mercator
+    centred on `origin` (lat, lon), else with the map's <geoReference>, else with a transverse Mercator
+    on the first node. Nodes that all carry local_x/local_y tags are used as they are (metres); `origin`
+    then only records where that frame sits on the globe. What a tolerant import repaired or skipped
+    goes into `report`.
     """
+    options = options or MapImportOptions()
+    report = report if report is not None else ImportReport()
     root = parse_xml(xml, "Lanelet2")
     if local_name(root.tag) != "osm":
         raise MapImportError("Lanelet2 map must have an <osm> root element", root=local_name(root.tag))
-    origin = origin if origin is not None else _georeference_origin(root)
-    xy, origin = _node_positions(root, origin)
-    ways = _ways(root, xy)
+    xy, origin = _node_positions(root, origin, options, report)
+    ways = _ways(root, xy, options.strict, report)
     lanelets: dict[str, _Lanelet] = {}
     crosswalks: dict[str, Crosswalk] = {}
     for relation in root.findall("relation"):
@@ -74,13 +87,19 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None) ->
         if relation_id in lanelets or relation_id in crosswalks:
             raise MapImportError("duplicate relation id", relation=relation_id)
         if tags.get("type") == "lanelet":
-            left, right, center = _lanelet_members(relation, relation_id, ways)
+            try:
+                left, right, center = _lanelet_members(relation, relation_id, ways, options.strict, report)
+            except _Unusable as e:
+                if options.strict:
+                    raise
+                report.skip("lanelet", relation_id, str(e))
+                continue
             left, right = _align(left, right, xy)
             if tags.get("subtype") == "crosswalk":
                 ring = np.vstack([_coords(left.nodes, xy), _coords(right.nodes, xy)[::-1]])
                 crosswalks[relation_id] = Crosswalk(id=relation_id, polygon=ring)
                 continue
-            speed = _speed_limit(tags.get("speed_limit"), relation_id)
+            speed = _speed_limit(tags.get("speed_limit"), relation_id, options.strict, report)
             forward = _Lanelet(_lane(relation_id, left, right, center, xy, speed), left, right)
             lanelets[relation_id] = forward
             if tags.get("one_way") == "no":
@@ -102,17 +121,55 @@ def _tags(element: ET.Element) -> dict[str, str]:
     return {t.get("k", ""): t.get("v", "") for t in element.findall("tag")}
 
 
-def _georeference_origin(root: ET.Element) -> tuple[float, float] | None:
-    """(lat, lon) from a <geoReference> proj string, as JOSM-based Lanelet2 tools write it."""
-    text = root.findtext("geoReference") or ""
+def _georeference_origin(text: str) -> tuple[float, float] | None:
+    """(lat, lon) from a <geoReference> proj string's +lat_0/+lon_0, as JOSM-based Lanelet2 tools write it."""
     lat, lon = _LAT0_RE.search(text), _LON0_RE.search(text)
     if lat is None or lon is None:
         return None
     return float(lat.group(1)), float(lon.group(1))
 
 
+_Projector = tuple[pyproj.Transformer | None, tuple[float, float], tuple[float, float] | None]
+
+
+def _projector(root: ET.Element, origin: tuple[float, float] | None, options: MapImportOptions,
+               report: ImportReport) -> _Projector:
+    """(lon/lat → CRS metres, the offset subtracted from them, the map frame's origin), in order of
+    precedence: the upload's projection, a given origin, the file's <geoReference>. None: no rule
+    applies, and the first node becomes the origin of a transverse Mercator."""
+    if options.projection is not None:
+        return _crs_projector(options.projection, "projection"), (options.offset_x, options.offset_y), None
+    if origin is not None:
+        return _projection(origin), (0.0, 0.0), origin
+    text = (root.findtext("geoReference") or "").strip()
+    if not text:
+        return None, (0.0, 0.0), None
+    at = _georeference_origin(text)
+    try:
+        return _crs_projector(text, "geoReference"), (0.0, 0.0), at
+    except MapImportError as e:
+        if at is None:
+            report.repair("geoReference", "map", f"not a projection pyproj reads ({e.message}); projected "
+                          "on a transverse Mercator at the first node instead")
+            return None, (0.0, 0.0), None
+        report.repair("geoReference", "map", f"not a projection pyproj reads ({e.message}); projected on a "
+                      "transverse Mercator at its +lat_0/+lon_0 instead")
+        return _projection(at), (0.0, 0.0), at
+
+
+def _crs_projector(text: str, option: str) -> pyproj.Transformer:
+    try:
+        crs = pyproj.CRS.from_user_input(text)
+    except pyproj.exceptions.CRSError as e:
+        raise MapImportError(f"{option} is not a coordinate reference system", option=option,
+                             detail=str(e)[:200]) from None
+    if not crs.is_projected:
+        raise MapImportError(f"{option} is not a projected coordinate reference system (metres)", option=option)
+    return pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+
+
 def _node_positions(
-    root: ET.Element, origin: tuple[float, float] | None
+    root: ET.Element, origin: tuple[float, float] | None, options: MapImportOptions, report: ImportReport
 ) -> tuple[dict[str, np.ndarray], tuple[float, float] | None]:
     nodes = root.findall("node")
     if not nodes:
@@ -125,6 +182,7 @@ def _node_positions(
             for i, t in zip(ids, tags, strict=True)
         ]
         return dict(zip(ids, np.asarray(local, dtype=np.float64), strict=True)), origin
+    projector, offset, origin = _projector(root, origin, options, report)
     lat_lon = []
     for node_id, node in zip(ids, nodes, strict=True):
         lat, lon = node.get("lat"), node.get("lon")
@@ -132,10 +190,17 @@ def _node_positions(
             raise MapImportError("node has neither lat/lon nor local_x/local_y", node=node_id)
         lat_lon.append((parse_float(lat, "lat", node=node_id), parse_float(lon, "lon", node=node_id)))
     lat_lon_arr = np.asarray(lat_lon, dtype=np.float64)
-    if origin is None:
+    if projector is None:
         origin = (float(lat_lon_arr[0, 0]), float(lat_lon_arr[0, 1]))
-    x, y = _projection(origin).transform(lat_lon_arr[:, 1], lat_lon_arr[:, 0])
-    return dict(zip(ids, np.column_stack([x, y]), strict=True)), origin
+        projector = _projection(origin)
+    x, y = projector.transform(lat_lon_arr[:, 1], lat_lon_arr[:, 0])
+    if origin is None:  # where the map frame's (0, 0) lies on the globe
+        lon0, lat0 = projector.transform(offset[0], offset[1], direction="INVERSE")
+        origin = (float(lat0), float(lon0))
+    xy = np.column_stack([np.asarray(x) - offset[0], np.asarray(y) - offset[1]])
+    if not np.isfinite(xy).all():
+        raise MapImportError("nodes fall outside the projection's domain", projection=options.projection or "")
+    return dict(zip(ids, xy, strict=True)), origin
 
 
 def _projection(origin: tuple[float, float]) -> pyproj.Transformer:
@@ -149,40 +214,79 @@ def _projection(origin: tuple[float, float]) -> pyproj.Transformer:
     return pyproj.Transformer.from_crs("EPSG:4326", tmerc, always_xy=True)
 
 
-def _ways(root: ET.Element, xy: dict[str, np.ndarray]) -> dict[str, list[str]]:
+def _ways(root: ET.Element, xy: dict[str, np.ndarray], strict: bool, report: ImportReport) -> dict[str, list[str]]:
     ways: dict[str, list[str]] = {}
     for way in root.findall("way"):
         way_id = way.get("id", "")
         refs = [nd.get("ref", "") for nd in way.findall("nd")]
-        for ref in refs:
-            if ref not in xy:
-                raise MapImportError("way refers to unknown node", way=way_id, node=ref)
+        missing = next((ref for ref in refs if ref not in xy), None)
+        if missing is not None:
+            if strict:
+                raise MapImportError("way refers to unknown node", way=way_id, node=missing)
+            # Left out: the lanelets that use it are skipped in turn, each with its own reason.
+            report.skip("way", way_id, f"refers to unknown node {missing}")
+            continue
         ways[way_id] = refs
     return ways
 
 
 def _lanelet_members(
-    relation: ET.Element, relation_id: str, ways: dict[str, list[str]]
+    relation: ET.Element, relation_id: str, ways: dict[str, list[str]], strict: bool, report: ImportReport
 ) -> tuple[_Bound, _Bound, list[str] | None]:
     found: dict[str, list[str]] = {"left": [], "right": [], "centerline": []}
     for member in relation.findall("member"):
         role = member.get("role", "")
         if role in found and member.get("type") == "way":
             found[role].append(member.get("ref", ""))
-    for role in ("left", "right"):
-        if len(found[role]) != 1:
-            raise MapImportError(
-                f"lanelet must have exactly one {role} bound way", lanelet=relation_id, found=len(found[role])
-            )
     for role in ("left", "right", "centerline"):
         for way_id in found[role]:
             if way_id not in ways:
-                raise MapImportError(f"{role} member refers to unknown way", lanelet=relation_id, way=way_id)
+                raise _Unusable(f"{role} member refers to unknown way", lanelet=relation_id, way=way_id)
             if len(ways[way_id]) < 2:
-                raise MapImportError(f"{role} way has fewer than 2 nodes", lanelet=relation_id, way=way_id)
-    left_id, right_id = found["left"][0], found["right"][0]
-    center = list(ways[found["centerline"][0]]) if found["centerline"] else None
-    return _Bound(left_id, list(ways[left_id]), False), _Bound(right_id, list(ways[right_id]), False), center
+                raise _Unusable(f"{role} way has fewer than 2 nodes", lanelet=relation_id, way=way_id)
+    bounds = []
+    for role in ("left", "right"):
+        ids = found[role]
+        if len(ids) == 1:
+            bounds.append(_Bound(ids[0], list(ways[ids[0]]), False))
+            continue
+        if strict or not ids:
+            raise _Unusable(f"lanelet must have exactly one {role} bound way", lanelet=relation_id, found=len(ids))
+        nodes = _chain([ways[w] for w in ids])
+        if nodes is None:
+            raise _Unusable(f"the {role} bound's ways do not chain end to end", lanelet=relation_id,
+                            ways=", ".join(ids))
+        report.repair("lanelet", relation_id, f"{role} bound joined from ways {', '.join(ids)}")
+        # The joined bound is one way for the neighbour rule: lanelets that share all of it are neighbours.
+        bounds.append(_Bound("+".join(sorted(ids)), nodes, False))
+    center = None
+    if len(found["centerline"]) == 1:
+        center = list(ways[found["centerline"][0]])
+    elif found["centerline"]:
+        if strict:
+            raise _Unusable("lanelet has more than one centerline way", lanelet=relation_id)
+        report.repair("lanelet", relation_id, "several centerline ways: the centerline is derived from the bounds")
+    return bounds[0], bounds[1], center
+
+
+def _chain(pieces: list[list[str]]) -> list[str] | None:
+    """One node sequence from ways that meet end to end, each drawn in either direction and listed in
+    any order; None when they do not form one open chain."""
+    pending = [list(p) for p in pieces]
+    chain = pending.pop(0)
+    while pending:
+        for i, way in enumerate(pending):
+            if way[0] == chain[-1] or way[-1] == chain[-1]:
+                chain += (way if way[0] == chain[-1] else way[::-1])[1:]
+            elif way[-1] == chain[0] or way[0] == chain[0]:
+                chain = (way if way[-1] == chain[0] else way[::-1])[:-1] + chain
+            else:
+                continue
+            pending.pop(i)
+            break
+        else:
+            return None
+    return chain if len(set(chain)) == len(chain) else None
 
 
 def _coords(nodes: list[str], xy: dict[str, np.ndarray]) -> np.ndarray:
@@ -241,13 +345,16 @@ def _reversed(forward: _Lanelet, xy: dict[str, np.ndarray], speed: float | None)
     return _Lanelet(lane, left, right)
 
 
-def _speed_limit(text: str | None, lanelet_id: str) -> float | None:
+def _speed_limit(text: str | None, lanelet_id: str, strict: bool, report: ImportReport) -> float | None:
     """Lanelet2 speed_limit tag in m/s; Lanelet2's default unit is km/h."""
     if text is None:
         return None
     match = _SPEED_RE.match(text.lower())
     if match is None or match.group(2) not in _SPEED_UNITS:
-        raise MapImportError("speed_limit is not a speed", lanelet=lanelet_id, speed_limit=text)
+        if strict:
+            raise MapImportError("speed_limit is not a speed", lanelet=lanelet_id, speed_limit=text)
+        report.repair("lanelet", lanelet_id, f"speed_limit {text[:40]!r} is not a speed: left out")
+        return None
     return float(match.group(1)) * _SPEED_UNITS[match.group(2)]
 
 

@@ -74,9 +74,11 @@ def wait_map(client: TestClient, key: str, area: str, version: int, timeout_s: f
     return wait_for(decided, timeout_s, f"map version {version} to be validated")
 
 
-def upload_map(client: TestClient, key: str, area: str, content: bytes | str, fmt: str | None = None) -> dict:
-    """PUT the map and wait for its validation; returns the decided version."""
-    r = client.put(f"/v1/areas/{area}/map" + (f"?format={fmt}" if fmt else ""), headers=auth(key), content=content)
+def upload_map(client: TestClient, key: str, area: str, content: bytes | str, fmt: str | None = None,
+               query: str = "") -> dict:
+    """PUT the map (with extra query parameters) and wait for its validation; returns the decided version."""
+    params = "&".join(p for p in (f"format={fmt}" if fmt else "", query) if p)
+    r = client.put(f"/v1/areas/{area}/map" + (f"?{params}" if params else ""), headers=auth(key), content=content)
     assert r.status_code in (200, 202), r.text
     return wait_map(client, key, area, r.json()["version"])
 

@@ -16,6 +16,8 @@ from api.cli.resource_cmds import CliInputError, parse_geofence
 from core.models.registry import BASELINES
 from tests.api.conftest import auth
 from tests.api.test_maps import SIMPLE_MAP
+from tests.core.maps.osm_fixture import build_osm
+from tests.core.maps.test_lanelet2_tolerant import SPLIT_NODES, SPLIT_RELATIONS, SPLIT_WAYS
 from tests.support import straight_line_log
 
 RING = "-118.37,34.13 -118.35,34.13 -118.35,34.15 -118.37,34.15"
@@ -110,3 +112,16 @@ def test_area_map_logs_and_jobs_without_curl(cli, tmp_path):
     retried = json.loads(cli("jobs", "retry", queued["id"], "--follow", "--json").output)
     assert retried["state"] == "succeeded" and retried["run"] == 2
     assert queued["id"] in cli("jobs", "list", "cli-walk").output
+
+
+def test_maps_put_lists_what_a_tolerant_import_did_and_strict_refuses_it(cli, tmp_path):
+    cli("areas", "create", "cli-l2", "--geofence", RING)
+    osm = tmp_path / "split.osm"
+    osm.write_bytes(build_osm(nodes=SPLIT_NODES, ways=SPLIT_WAYS, relations=SPLIT_RELATIONS))
+    refused = cli("maps", "put", "cli-l2", str(osm), "--strict", code=1).output
+    assert "rejected" in refused and "exactly one left bound way" in refused
+    out = cli("maps", "put", "cli-l2", str(osm)).output
+    assert "v2 valid (lanelet2)" in out and "2 repaired, 1 skipped" in out
+    assert "repaired lanelet A: left bound joined from ways B1, B2" in out
+    assert "skipped lanelet Z: the left bound's ways do not chain end to end" in out
+    assert "skipped lanelet Z" in cli("maps", "show", "cli-l2", "2").output

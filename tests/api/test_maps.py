@@ -2,6 +2,7 @@ import json
 
 from tests.api.conftest import auth, upload_map, wait_map
 from tests.core.maps.osm_fixture import build_osm
+from tests.core.maps.test_lanelet2_tolerant import OFFSET, SPLIT_NODES, SPLIT_RELATIONS, SPLIT_WAYS, UTM, utm_osm
 
 SIMPLE_MAP = {
     "format_version": 1,
@@ -74,3 +75,38 @@ def test_commonroad_map_upload(app_client, keys, areas, ngsim_dir):
     row = upload_map(app_client, keys["admin"], "alpha", data, fmt="commonroad")
     assert row["status"] == "valid", row
     assert row["source_format"] == "commonroad" and row["summary"]["lanes"] > 10
+
+
+def test_lanelet2_tolerant_by_default_strict_on_request_with_the_import_report(app_client, keys, areas):
+    h = auth(keys["admin"])
+    data = build_osm(nodes=SPLIT_NODES, ways=SPLIT_WAYS, relations=SPLIT_RELATIONS)
+    strict = upload_map(app_client, keys["admin"], "beta", data, query="strict=true")
+    assert strict["status"] == "rejected" and "exactly one left bound way" in strict["reason"], strict
+    assert strict["import_options"]["strict"] is True
+    # The same bytes without strict are a new version (other options), and valid with what was done listed.
+    tolerant = upload_map(app_client, keys["admin"], "beta", data)
+    assert tolerant["version"] == strict["version"] + 1 and tolerant["status"] == "valid", tolerant
+    report = tolerant["summary"]["import_report"]
+    assert report["counts"] == {"repaired": 2, "skipped": 1}
+    assert [(e["id"], e["repair"]) for e in report["repaired"]][0] == ("A", "left bound joined from ways B1, B2")
+    assert report["skipped"][0]["id"] == "Z" and "do not chain" in report["skipped"][0]["reason"]
+    lanes = app_client.get(f"/v1/areas/beta/maps/{tolerant['version']}/lane-graph", headers=h).json()["lanes"]
+    assert sorted(lane["id"] for lane in lanes) == ["A", "C", "D", "R", "W"]
+
+
+def test_lanelet2_projection_given_with_the_upload(app_client, keys, areas):
+    h = auth(keys["admin"])
+    query = f"projection={UTM}&offset_x={OFFSET[0]}&offset_y={OFFSET[1]}"
+    row = upload_map(app_client, keys["admin"], "beta", utm_osm(), fmt="lanelet2", query=query)
+    assert row["status"] == "valid", row
+    assert row["import_options"] == {"strict": False, "projection": UTM, "offset_x": OFFSET[0], "offset_y": OFFSET[1]}
+    lane = app_client.get(f"/v1/areas/beta/maps/{row['version']}/lane-graph", headers=h).json()["lanes"][0]
+    assert [[round(v, 6) for v in p] for p in lane["centerline"]] == [[0, 1.75], [50, 1.75]]
+    bad = upload_map(app_client, keys["admin"], "beta", utm_osm(), fmt="lanelet2", query="projection=EPSG:4326")
+    assert bad["status"] == "rejected" and "not a projected" in bad["reason"]
+    # Bounded before any work: an overlong projection or a non-finite offset is a 422, and no version.
+    before = len(app_client.get("/v1/areas/beta/maps", headers=h).json())
+    for q in ("projection=" + "x" * 1001, "offset_x=nan", "offset_y=1e9"):
+        r = app_client.put(f"/v1/areas/beta/map?{q}", headers=h, content=utm_osm())
+        assert r.status_code == 422, (q, r.text)
+    assert len(app_client.get("/v1/areas/beta/maps", headers=h).json()) == before

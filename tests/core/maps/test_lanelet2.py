@@ -11,6 +11,7 @@ import pytest
 from shapely.geometry import Polygon
 
 from core.errors import MapImportError
+from core.maps.import_options import ImportReport, MapImportOptions
 from core.maps.lanelet2 import REVERSE_SUFFIX, parse_lanelet2_osm
 from tests.core.maps.osm_fixture import NODES, ORIGIN, RELATIONS, WAYS, build_osm, lanelet_relation, tmerc
 
@@ -123,17 +124,31 @@ def test_two_way_lanelet_gets_a_reverse_lane() -> None:
     assert graph.lanes["C"].predecessors == ["A"]
 
 
+STRICT = MapImportOptions(strict=True)
+
+
 def test_missing_right_bound() -> None:
-    relations = {"A": ({"type": "lanelet"}, [("way", "B", "left")])}
+    relations = {"A": ({"type": "lanelet"}, [("way", "B", "left")]), "R": lanelet_relation("Aw", "Rw")}
     with pytest.raises(MapImportError, match="exactly one right bound way") as err:
-        parse_lanelet2_osm(build_osm(relations=relations))
+        parse_lanelet2_osm(build_osm(relations=relations), options=STRICT)
     assert err.value.where == {"lanelet": "A", "found": 0}
+    report = ImportReport()
+    assert sorted(parse_lanelet2_osm(build_osm(relations=relations), report=report).lanes) == ["R"]
+    assert report.skipped == [{"element": "lanelet", "id": "A",
+                               "reason": "lanelet must have exactly one right bound way (lanelet=A, found=0)"}]
 
 
 def test_way_with_unknown_node() -> None:
+    ways = dict(WAYS, B=["b0", "ghost"])
     with pytest.raises(MapImportError, match="way refers to unknown node") as err:
-        parse_lanelet2_osm(build_osm(ways=dict(WAYS, B=["b0", "ghost"])))
+        parse_lanelet2_osm(build_osm(ways=ways), options=STRICT)
     assert err.value.where == {"way": "B", "node": "ghost"}
+    # Tolerant: the way is left out, and so are the lanelets bounded by it (A and W), each named.
+    report = ImportReport()
+    assert sorted(parse_lanelet2_osm(build_osm(ways=ways), report=report).lanes) == ["C", "D", "R"]
+    assert report.skipped[0] == {"element": "way", "id": "B", "reason": "refers to unknown node ghost"}
+    assert sorted(e["id"] for e in report.skipped[1:]) == ["A", "W"]
+    assert all("unknown way" in e["reason"] for e in report.skipped[1:])
 
 
 def test_node_without_coordinates() -> None:
@@ -146,8 +161,12 @@ def test_node_without_coordinates() -> None:
 def test_unparseable_speed_limit() -> None:
     relations = dict(RELATIONS, A=lanelet_relation("B", "Aw", speed_limit="fast"))
     with pytest.raises(MapImportError, match="speed_limit is not a speed") as err:
-        parse_lanelet2_osm(build_osm(relations=relations))
+        parse_lanelet2_osm(build_osm(relations=relations), options=STRICT)
     assert err.value.where == {"lanelet": "A", "speed_limit": "fast"}
+    report = ImportReport()
+    assert parse_lanelet2_osm(build_osm(relations=relations), report=report).lanes["A"].speed_limit_mps is None
+    assert report.repaired == [{"element": "lanelet", "id": "A",
+                                "repair": "speed_limit 'fast' is not a speed: left out"}]
 
 
 def test_closed_lanelet_is_reported_as_its_own_successor() -> None:
