@@ -3,7 +3,8 @@
 Read: nodes (lat/lon, or local_x/local_y tags), ways, relations of type=lanelet (left/right bound ways,
 optional centerline way, subtype, one_way, speed_limit) and type=multipolygon with subtype=crosswalk.
 Topology follows Lanelet2's own rules: B follows A where A's bounds end at the nodes where B's begin;
-lanelets sharing a bound way are neighbours. Regulatory elements are ignored; Lanelet2 has no junctions.
+lanelets sharing a bound way are neighbours. Lanelet2 has no junction element: junctions are derived
+where lanelets of different routes overlap or cross, and from `turn_direction` tags (core/maps/junctions.py).
 
 Real maps are imperfect, so the import is tolerant unless `MapImportOptions.strict`: a bound split over
 several ways that chain end to end is joined, a lanelet that cannot be repaired is skipped, and both
@@ -22,6 +23,7 @@ import pyproj
 from core.errors import MapImportError
 from core.maps.geometry import midline_and_width, signed_side
 from core.maps.import_options import ImportReport, MapImportOptions
+from core.maps.junctions import derive_junctions
 from core.maps.model import Crosswalk, Lane, LaneGraph
 from core.maps.validate import validate_lane_graph
 from core.maps.xml_input import local_name, parse_float, parse_xml
@@ -81,6 +83,7 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
     ways = _ways(root, xy, options.strict, report)
     lanelets: dict[str, _Lanelet] = {}
     crosswalks: dict[str, Crosswalk] = {}
+    turning: set[str] = set()
     for relation in root.findall("relation"):
         tags = _tags(relation)
         relation_id = relation.get("id", "")
@@ -102,6 +105,8 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
             speed = _speed_limit(tags.get("speed_limit"), relation_id, options.strict, report)
             forward = _Lanelet(_lane(relation_id, left, right, center, xy, speed), left, right)
             lanelets[relation_id] = forward
+            if tags.get("turn_direction") in ("left", "right", "straight"):
+                turning.add(relation_id)
             if tags.get("one_way") == "no":
                 lanelets[relation_id + REVERSE_SUFFIX] = _reversed(forward, xy, speed)
         elif tags.get("type") == "multipolygon" and tags.get("subtype") == "crosswalk":
@@ -113,6 +118,7 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
     graph = LaneGraph(
         lanes={k: ll.lane for k, ll in lanelets.items()}, crosswalks=crosswalks, origin_lat_lon=origin
     )
+    derive_junctions(graph, turning, REVERSE_SUFFIX)
     validate_lane_graph(graph)
     return graph
 
