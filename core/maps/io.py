@@ -83,6 +83,7 @@ def map_summary(graph: LaneGraph) -> dict[str, Any]:
         "lanes": len(graph.lanes),
         "junctions": len(graph.junctions),
         "crosswalks": len(graph.crosswalks),
+        "regulations": sum(len(lane.regulations) for lane in graph.lanes.values()),
         "total_lane_length_m": total_length_m,
         "bbox": bbox,
         "origin": None if origin is None else {"lat": origin[0], "lon": origin[1]},

@@ -18,7 +18,7 @@ import numpy as np
 
 from core.errors import MapImportError
 from core.maps.geometry import midline_and_width
-from core.maps.model import Crosswalk, Junction, Lane, LaneGraph
+from core.maps.model import Crosswalk, Junction, Lane, LaneGraph, Regulation
 from core.maps.validate import validate_lane_graph
 
 FORMAT_VERSION = 1
@@ -152,6 +152,7 @@ def _lane_from_json(item: dict[str, Any]) -> Lane:
         left_boundary=left,
         right_boundary=right,
         speed_limit_mps=None if speed is None else float(speed),
+        regulations=[Regulation(r["id"], r["kind"], float(r["s_m"])) for r in item.get("regulations", [])],
     )
 
 
@@ -183,4 +184,6 @@ def _lane_to_json(lane: Lane) -> dict[str, Any]:
     out["right_neighbor"] = _neighbor_to_json(lane.right_neighbor, lane.right_same_direction)
     out["junction_id"] = lane.junction_id
     out["speed_limit_mps"] = None if lane.speed_limit_mps is None else float(lane.speed_limit_mps)
+    if lane.regulations:
+        out["regulations"] = [{"id": r.id, "kind": r.kind, "s_m": float(r.s_m)} for r in lane.regulations]
     return out

@@ -5,6 +5,8 @@ optional centerline way, subtype, one_way, speed_limit) and type=multipolygon wi
 Topology follows Lanelet2's own rules: B follows A where A's bounds end at the nodes where B's begin;
 lanelets sharing a bound way are neighbours. Lanelet2 has no junction element: junctions are derived
 where lanelets of different routes overlap or cross, and from `turn_direction` tags (core/maps/junctions.py).
+Regulatory elements (traffic lights, stop and yield signs, right of way, all-way stops) become lane
+regulations at their stop lines (core/maps/lanelet2_rules.py).
 
 Real maps are imperfect, so the import is tolerant unless `MapImportOptions.strict`: a bound split over
 several ways that chain end to end is joined, a lanelet that cannot be repaired is skipped, and both
@@ -24,6 +26,7 @@ from core.errors import MapImportError
 from core.maps.geometry import midline_and_width, signed_side
 from core.maps.import_options import ImportReport, MapImportOptions
 from core.maps.junctions import derive_junctions
+from core.maps.lanelet2_rules import read_regulations
 from core.maps.model import Crosswalk, Lane, LaneGraph
 from core.maps.validate import validate_lane_graph
 from core.maps.xml_input import local_name, parse_float, parse_xml
@@ -84,6 +87,7 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
     lanelets: dict[str, _Lanelet] = {}
     crosswalks: dict[str, Crosswalk] = {}
     turning: set[str] = set()
+    referring: dict[str, list[str]] = {}  # regulatory element id → the lanelets that list it
     for relation in root.findall("relation"):
         tags = _tags(relation)
         relation_id = relation.get("id", "")
@@ -107,6 +111,9 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
             lanelets[relation_id] = forward
             if tags.get("turn_direction") in ("left", "right", "straight"):
                 turning.add(relation_id)
+            for member in relation.findall("member"):
+                if member.get("role") == "regulatory_element" and member.get("type") == "relation":
+                    referring.setdefault(member.get("ref", ""), []).append(relation_id)
             if tags.get("one_way") == "no":
                 lanelets[relation_id + REVERSE_SUFFIX] = _reversed(forward, xy, speed)
         elif tags.get("type") == "multipolygon" and tags.get("subtype") == "crosswalk":
@@ -118,6 +125,7 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
     graph = LaneGraph(
         lanes={k: ll.lane for k, ll in lanelets.items()}, crosswalks=crosswalks, origin_lat_lon=origin
     )
+    read_regulations(root, graph.lanes, referring, ways, xy, options.strict, report)
     derive_junctions(graph, turning, REVERSE_SUFFIX)
     validate_lane_graph(graph)
     return graph

@@ -6,6 +6,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# The rule a vehicle on a lane meets at a stop line: what the map says, not the signal's state.
+REGULATION_KINDS = ("traffic_light", "stop", "yield", "priority", "all_way_stop")
+MAX_REGULATIONS_PER_LANE = 16
+
+
+@dataclass(slots=True)
+class Regulation:
+    id: str  # the source's element id (a Lanelet2 regulatory element)
+    kind: str  # one of REGULATION_KINDS
+    s_m: float  # arclength along the lane's centerline of its stop line (the lane's end where none is drawn)
+
 
 @dataclass(slots=True)
 class Lane:
@@ -22,6 +33,7 @@ class Lane:
     left_boundary: np.ndarray | None = None  # (M, 2) where the source has it
     right_boundary: np.ndarray | None = None
     speed_limit_mps: float | None = None
+    regulations: list[Regulation] = field(default_factory=list)  # by s_m
 
 
 @dataclass(slots=True)

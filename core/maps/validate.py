@@ -9,7 +9,7 @@ import numpy as np
 from core.errors import MapImportError
 from core.maps.geometry import cumulative_arclength
 from core.maps.limits import check_counts, check_points
-from core.maps.model import Lane, LaneGraph
+from core.maps.model import MAX_REGULATIONS_PER_LANE, REGULATION_KINDS, Lane, LaneGraph
 
 
 def validate_lane_graph(graph: LaneGraph) -> None:
@@ -76,6 +76,21 @@ def _check_lane(key: str, lane: Lane, graph: LaneGraph) -> None:
             raise MapImportError(f"{side} refers to unknown lane", lane=key, **{side: other})
     if lane.junction_id is not None and lane.junction_id not in graph.junctions:
         raise MapImportError("junction_id refers to unknown junction", lane=key, junction_id=lane.junction_id)
+    _check_regulations(key, lane)
+
+
+def _check_regulations(key: str, lane: Lane) -> None:
+    if len(lane.regulations) > MAX_REGULATIONS_PER_LANE:
+        raise MapImportError("lane has more regulations than the limit", lane=key,
+                             regulations=len(lane.regulations), limit=MAX_REGULATIONS_PER_LANE)
+    length_m = float(cumulative_arclength(lane.centerline)[-1])
+    for r in lane.regulations:
+        if r.kind not in REGULATION_KINDS:
+            raise MapImportError("regulation kind is not one of " + ", ".join(REGULATION_KINDS), lane=key,
+                                 regulation=r.id, kind=r.kind)
+        if not (isinstance(r.s_m, int | float) and math.isfinite(r.s_m) and -1e-6 <= r.s_m <= length_m + 1e-6):
+            raise MapImportError("regulation s_m must lie on the lane's centerline", lane=key, regulation=r.id,
+                                 s_m=r.s_m, length_m=round(length_m, 3))
 
 
 def _is_positive(value: object) -> bool:

@@ -4,7 +4,9 @@ of vehicles going through it.
 Four arms, one lane each way (right-hand traffic, 3.5 m). Each arm's incoming lanelet ends 10 m before
 the centre, and 12 connecting lanelets (straight, left and right from every arm) cross the box
 |x|, |y| < 10 to the other arms' outgoing lanelets. Connectors carry `turn_direction` unless asked not
-to. The map is built for the east-bound arm and turned by quarter turns for the others.
+to. The map is built for the east-bound arm and turned by quarter turns for the others. With `rules`,
+each incoming lanelet has a stop line 1 m before its end (59 m along it) under an all-way stop, traffic
+lights, or right of way for the east-west road.
 """
 
 from __future__ import annotations
@@ -47,7 +49,11 @@ def _turned(points: list, quarter_turns: int) -> list[tuple[float, float]]:
     return [(round(float(c * x - s * y), 6), round(float(s * x + c * y), 6)) for x, y in points]
 
 
-def intersection_osm(turn_tags: bool = True) -> bytes:
+STOP_LINE = ([(-BOX - 1.0, 0.0), (-BOX - 1.0, -W)], 59.0)  # across the east-bound incoming lanelet, s_m
+
+
+def intersection_osm(turn_tags: bool = True, rules: str | None = None) -> bytes:
+    """`rules`: None, "all_way_stop", "traffic_light" or "right_of_way"."""
     nodes: dict[tuple[float, float], str] = {}
     ways: list[tuple[str, list[str]]] = []
     relations: list[str] = []
@@ -60,6 +66,7 @@ def intersection_osm(turn_tags: bool = True) -> bytes:
         ways.append((way_id, refs))
         return way_id
 
+    stop_lines = [way(_turned(STOP_LINE[0], k)) for k in range(4)] if rules else []
     for k, arm in enumerate(ARMS):
         for kind, (left, right) in _BASE.items():
             lanelet = f"{arm}-{kind}"
@@ -68,8 +75,12 @@ def intersection_osm(turn_tags: bool = True) -> bytes:
                 tags["turn_direction"] = kind
             members = (f'<member type="way" ref="{way(_turned(left, k))}" role="left"/>'
                        f'<member type="way" ref="{way(_turned(right, k))}" role="right"/>')
+            if rules and kind == "in":
+                element = "rule-" + (arm if rules == "traffic_light" else rules)
+                members += f'<member type="relation" ref="{element}" role="regulatory_element"/>'
             relations.append(f'<relation id="{lanelet}">{members}'
                              + "".join(f'<tag k="{a}" v="{b}"/>' for a, b in tags.items()) + "</relation>")
+    relations += _rule_relations(rules, stop_lines)
     parts = ['<?xml version="1.0"?><osm version="0.6" generator="fleetcast-test">']
     for (x, y), node_id in nodes.items():
         parts.append(f'<node id="{node_id}" lat="0" lon="0"><tag k="local_x" v="{x!r}"/>'
@@ -77,6 +88,27 @@ def intersection_osm(turn_tags: bool = True) -> bytes:
     for way_id, refs in ways:
         parts.append(f'<way id="{way_id}">' + "".join(f'<nd ref="{r}"/>' for r in refs) + "</way>")
     return ("".join(parts) + "".join(relations) + "</osm>").encode()
+
+
+def _rule_relations(rules: str | None, stop_lines: list[str]) -> list[str]:
+    def relation(element: str, subtype: str, members: list[tuple[str, str, str]]) -> str:
+        body = "".join(f'<member type="{t}" ref="{r}" role="{role}"/>' for t, r, role in members)
+        return (f'<relation id="{element}">{body}<tag k="type" v="regulatory_element"/>'
+                f'<tag k="subtype" v="{subtype}"/></relation>')
+
+    if rules == "all_way_stop":
+        return [relation("rule-all_way_stop", "all_way_stop",
+                         [("relation", f"{arm}-in", "yield") for arm in ARMS]
+                         + [("way", line, "ref_line") for line in stop_lines])]
+    if rules == "traffic_light":
+        return [relation(f"rule-{arm}", "traffic_light", [("way", line, "ref_line")])
+                for arm, line in zip(ARMS, stop_lines, strict=True)]
+    if rules == "right_of_way":
+        return [relation("rule-right_of_way", "right_of_way",
+                         [("relation", "e-in", "right_of_way"), ("relation", "w-in", "right_of_way"),
+                          ("relation", "n-in", "yield"), ("relation", "s-in", "yield"),
+                          ("way", stop_lines[1], "ref_line"), ("way", stop_lines[3], "ref_line")])]
+    return []
 
 
 def route(arm: str, turn: str) -> list[str]:

@@ -77,6 +77,7 @@ def test_map_summary_of_a_synthetic_graph() -> None:
         "lanes": 5,
         "junctions": 1,
         "crosswalks": 1,
+        "regulations": 0,
         "total_lane_length_m": pytest.approx(50 + 20 + 20 + 20 + 100),
         "bbox": {"min_x": 0.0, "min_y": -20.0, "max_x": 170.0, "max_y": 20.0},
         "origin": None,
