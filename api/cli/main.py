@@ -38,6 +38,19 @@ def _replay(bundle: Path = typer.Argument(..., help="A bundle archive (as pulled
     from api.cli.replay import replay_command  # onnxruntime and the runtime load only for this verb
 
     replay_command(bundle, log, out, as_json)
+
+
+@app.command("export-scene")
+def _export_scene(log: Path = typer.Argument(..., exists=True, dir_okay=False, help="A drive log (MCAP)"),
+                  out: Path = typer.Option(..., "--out", help="Where to write the scene (MCAP)"),
+                  map_file: Path | None = typer.Option(None, "--map", exists=True, dir_okay=False,
+                                                       help="The area's map, in any format maps put takes")) -> None:
+    """A plain log as Foxglove scene channels: lanes, obstacles with history, and ground truth."""
+    from api.cli.foxglove_scene import export_scene  # the Foxglove SDK loads only for this verb
+
+    export_scene(log, out, map_file)
+
+
 app.command()(client_cmds.report)
 app.command()(demo.demo)
 app.add_typer(import_app, name="import")

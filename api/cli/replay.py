@@ -1,21 +1,21 @@
 """`fleetcast replay BUNDLE LOG.mcap --out PRED.mcap`: run a drive log through the onboard runtime as a
-vehicle would, write its predictions as an MCAP channel, and print the metrics on the report's
-evaluation windows (core/onboard/replay.py)."""
+vehicle would, write its predictions as an MCAP channel (with Foxglove scene channels beside it), and
+print the metrics on the report's evaluation windows (core/onboard/replay.py)."""
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import typer
-from mcap.writer import CompressionType, Writer
 from rich.console import Console
 from rich.table import Table
 
+from api.cli.foxglove_scene import SceneRecording, record_log
+from core.logs.contract import DriveLog
 from core.logs.reader import read_log
+from core.maps.model import LaneGraph
 from core.onboard.predictor import ObstaclePrediction, Predictor
 from core.onboard.replay import Replay, replay
 
@@ -31,22 +31,16 @@ _SCHEMA = {"type": "object", "properties": {
         "mode_probabilities": {"type": "array", "items": {"type": "number"}}}}}}}
 
 
-def write_predictions(result: Replay, out: Path) -> None:
-    """The predictions, one message per frame at the frame's time, so a viewer shows them beside the log."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            writer = Writer(fh, compression=CompressionType.ZSTD)
-            writer.start(profile="", library="fleetcast replay")
-            schema = writer.register_schema("fleetcast.Predictions", "jsonschema", json.dumps(_SCHEMA).encode())
-            channel = writer.register_channel(PREDICTION_TOPIC, "json", schema)
-            for stamp, preds in result.frames:
-                doc = {"timestamp_ns": stamp, "predictions": [_prediction(p) for p in preds]}
-                writer.add_message(channel, log_time=stamp, data=json.dumps(doc).encode(), publish_time=stamp)
-            writer.finish()
-        os.replace(tmp, out)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+def write_predictions(result: Replay, out: Path, log: DriveLog, graph: LaneGraph | None = None) -> None:
+    """The predictions as JSON, one message per frame at the frame's time, beside Foxglove scene channels
+    of the map, the obstacles, their ground truth and the predicted modes (api/cli/foxglove_scene.py)."""
+    with SceneRecording(out) as rec:
+        rec.json_channel(PREDICTION_TOPIC, "fleetcast.Predictions", _SCHEMA)
+        record_log(rec, log, graph)
+        for stamp, preds in result.frames:
+            doc = {"timestamp_ns": stamp, "predictions": [_prediction(p) for p in preds]}
+            rec.log_json(PREDICTION_TOPIC, stamp, doc)
+            rec.predictions(stamp, preds)
 
 
 def _prediction(p: ObstaclePrediction) -> dict:
@@ -64,9 +58,10 @@ def replay_command(bundle: Path = typer.Argument(..., help="A bundle archive (as
                    as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON")) -> None:
     """Replay a log through the bundle on the onboard runtime; write predictions; print metrics."""
     predictor = Predictor.from_bundle(bundle)
-    result = replay(predictor, read_log(log))
+    drive_log = read_log(log)
+    result = replay(predictor, drive_log)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_predictions(result, out)
+    write_predictions(result, out, drive_log, None if predictor.geom is None else predictor.geom.index.graph)
     if as_json:
         print(json.dumps({"windows": result.windows, "metrics": result.metrics}, indent=1))
         return

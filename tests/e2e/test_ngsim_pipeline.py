@@ -15,9 +15,11 @@ import pytest
 from mcap.reader import make_reader
 
 from api.cli.client import FleetcastClient
+from api.cli.foxglove_scene import TOPICS
 from core.bundles.archive import read_verified_bundle
 from core.models.onnx_session import run_onnx
 from core.models.registry import DEFAULT_MODELS
+from tests.api.test_foxglove_scene import decoded
 
 pytestmark = [pytest.mark.slow]
 
@@ -212,9 +214,18 @@ def _check_replay_equals_report(archive: Path, log_path: Path, report: dict, tmp
             assert row["modes"] == ref["modes"] == (6 if name == "scene" else 1), (name, row)
             for key in ("min_ade6_m", "min_fde6_m", "brier_min_fde6_m", "miss_rate_6", "miss_rate_1"):
                 assert abs(row[key] - ref[key]) <= max(tol, 1e-9) * (1 if key.endswith("_m") else 10), (name, key)
-    with open(out, "rb") as fh:
-        topics = [channel.topic for _, channel, _ in make_reader(fh).iter_messages()]
-    assert topics and set(topics) == {"/prediction/obstacles"}
+    # Beside the JSON predictions, Foxglove scene channels: the bundle's map, the obstacles, their ground
+    # truth and the predicted modes, one update per frame, in foxglove-sdk's published schema.
+    topics = decoded(out)
+    assert set(topics) == {"/prediction/obstacles", *TOPICS.values()}
+    frames = len(topics["/prediction/obstacles"])
+    assert frames > 10 and all(len(topics[TOPICS[k]]) == frames for k in ("obstacles", "truth", "predictions"))
+    (scene_map,) = topics[TOPICS["map"]]
+    assert {e.id for e in scene_map.entities} >= {"lanes", "junctions"}
+    # Each dispatched prediction drawn with as many lines as it has modes (1 for a single trajectory).
+    for doc, update in zip(topics["/prediction/obstacles"], topics[TOPICS["predictions"]], strict=True):
+        want = {p["track_id"]: len(p.get("modes", [p["points"]])) for p in doc["predictions"]}
+        assert {e.id: len(e.lines) for e in update.entities} == want
 
 
 def _example_input(spec: dict) -> np.ndarray:
