@@ -87,6 +87,30 @@ def import_eth_ucy(
         typer.echo(f"{scene.scene}: {scene.log_path} ({scene.n_tracks} pedestrians, {scene.n_frames} frames)")
 
 
+@import_app.command("interaction")
+def import_interaction(
+    tracks: list[Path] = typer.Argument(..., exists=True, dir_okay=False,
+                                        help="vehicle_tracks_NNN.csv files (each recording's pedestrian_tracks_NNN.csv "
+                                             "beside it is read too)"),
+    map_file: Path = typer.Option(..., "--map", exists=True, dir_okay=False, help="The location's Lanelet2 .osm"),
+    out: Path = typer.Option(..., "--out", help="Output directory"),
+    encoding: str = typer.Option("json", help="Message encoding of the logs: json or protobuf"),
+) -> None:
+    """INTERACTION recordings → one log per recording plus the location's map as Fleetcast JSON."""
+    from core.importers.interaction import import_interaction as run
+
+    done = run(tracks, map_file, out, encoding=encoding)
+    report = done.map_report
+    typer.echo(f"{done.location}: map {done.map_path} ({report.counts['repaired']} repaired, "
+               f"{report.counts['skipped']} skipped)")
+    for e in report.repaired:
+        typer.echo(f"  repaired {e['element']} {e['id']}: {e['repair']}")
+    for e in report.skipped:
+        typer.echo(f"  skipped {e['element']} {e['id']}: {e['reason']}")
+    for path in done.logs:
+        typer.echo(f"  {path} ({done.obstacles[path.name]} agents)")
+
+
 def main() -> None:
     """Entry point: domain and connection errors end with one readable line, not a traceback."""
     import sys
