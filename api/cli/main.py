@@ -111,6 +111,24 @@ def import_interaction(
         typer.echo(f"  {path} ({done.obstacles[path.name]} agents)")
 
 
+@import_app.command("argoverse2")
+def import_argoverse2(
+    scenarios: list[Path] = typer.Argument(..., exists=True, file_okay=False,
+                                           help="Scenario directories (scenario_<id>.parquet + log_map_archive_<id>.json)"),
+    out: Path = typer.Option(..., "--out", help="Output directory: one area (map.json, logs/) per city"),
+    encoding: str = typer.Option("json", help="Message encoding of the logs: json or protobuf"),
+) -> None:
+    """Argoverse 2 motion-forecasting scenarios → one log per scenario, one merged map per city."""
+    from core.importers.argoverse2 import import_argoverse2 as run
+
+    for city in run(scenarios, out, encoding=encoding):
+        c = city.report.counts
+        typer.echo(f"{city.city}: map {city.map_path} ({c['repaired']} repaired, {c['skipped']} skipped), "
+                   f"{len(city.logs)} logs in {city.map_path.parent / 'logs'}")
+        for e in city.report.skipped:
+            typer.echo(f"  skipped {e['element']} {e['id']}: {e['reason']}")
+
+
 def main() -> None:
     """Entry point: domain and connection errors end with one readable line, not a traceback."""
     import sys
