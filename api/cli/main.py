@@ -113,8 +113,9 @@ def import_interaction(
 
 @import_app.command("argoverse2")
 def import_argoverse2(
-    scenarios: list[Path] = typer.Argument(..., exists=True, file_okay=False,
-                                           help="Scenario directories (scenario_<id>.parquet + log_map_archive_<id>.json)"),
+    scenarios: list[Path] = typer.Argument(
+        ..., exists=True, file_okay=False,
+        help="Scenario directories (scenario_<id>.parquet + log_map_archive_<id>.json)"),
     out: Path = typer.Option(..., "--out", help="Output directory: one area (map.json, logs/) per city"),
     encoding: str = typer.Option("json", help="Message encoding of the logs: json or protobuf"),
 ) -> None:

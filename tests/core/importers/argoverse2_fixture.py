@@ -32,7 +32,8 @@ def log_map_archive() -> dict:
             "right_lane_boundary": _points(lane.right_boundary), "left_lane_mark_type": "NONE",
             "right_lane_mark_type": "NONE", "successors": [ids[s] for s in lane.successors] + [999_999],
             "predecessors": [ids[p] for p in lane.predecessors], "right_neighbor_id": None, "left_neighbor_id": None}
-    crossing = {"id": 7, "edge1": _points([(-14.0, -3.5), (-14.0, 3.5)]), "edge2": _points([(-12.0, -3.5), (-12.0, 3.5)])}
+    crossing = {"id": 7, "edge1": _points([(-14.0, -3.5), (-14.0, 3.5)]),
+                "edge2": _points([(-12.0, -3.5), (-12.0, 3.5)])}
     return {"lane_segments": lanes, "pedestrian_crossings": {"7": crossing}, "drivable_areas": {}}
 
 
