@@ -89,6 +89,8 @@ class Settings(BaseSettings):
     promotion_absolute_tolerance_m: float = 0.02
     promotion_min_behaviour_count: int = 20
     bundle_lifetime_days: int = 90  # a manifest's `expires`: a vehicle refuses it after this
+    # Optional experiment tracking (workers/tracking.py): every bundle a run and a registered model version.
+    mlflow_tracking_uri: str | None = None
     latest_lifetime_s: int = 3600  # the signed "latest" document's lifetime (freeze-attack bound)
     # Dashboard sessions (api/dashboard/session.py): the cookie is signed with this secret, or with one
     # generated on first use into <home_dir>/dashboard-secret; set it when several API replicas serve

@@ -17,7 +17,7 @@ QUEUES = ("cpu", "gpu")
 
 def make_celery(settings: Settings) -> Celery:
     app = Celery("fleetcast", broker=settings.broker_url, backend=settings.result_backend,
-                 include=["workers.tasks", "workers.map_validation"])
+                 include=["workers.tasks", "workers.map_validation", "workers.tracking"])
     app.conf.update(
         task_serializer="json",
         result_serializer="json",

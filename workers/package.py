@@ -31,6 +31,7 @@ from workers.feature_stages import scene_tables
 from workers.model_store import load_models
 from workers.progress import JobCancelled
 from workers.stage_registry import per_log_stages
+from workers.tracking import enqueue_tracking
 from workers.training_data import RASTER_CONFIG
 
 
@@ -259,7 +260,9 @@ def package(ctx: StageContext) -> tuple[str | None, dict[str, Any]]:
                 else:
                     repo.record_channel_event(s, ctx.area_id, row.id, "candidate", "kept_candidate",
                                               promotion["reason"])
-                return archive_key, {"bundle_id": row.id, "version": version, "sha256": sha}
+                bundle_id = row.id
+            enqueue_tracking(ctx.area_id, bundle_id)  # after the commit, so the task finds the bundle
+            return archive_key, {"bundle_id": bundle_id, "version": version, "sha256": sha}
         except JobCancelled:
             _discard(ctx, archive_key, report_key)
             raise

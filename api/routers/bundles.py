@@ -19,6 +19,7 @@ from storage import repositories as repo
 from storage.blobs import get_blob_store
 from storage.models import Bundle
 from storage.signing_keys import rotation_records, signing_key
+from workers.tracking import enqueue_tracking
 
 area_router = APIRouter(prefix="/v1/areas/{area}/bundles", tags=["bundles"])
 router = APIRouter(prefix="/v1/bundles", tags=["bundles"])
@@ -115,6 +116,8 @@ def promote(area: str, bundle_id: str, body: PromoteRequest, request: Request, s
     bundle = found[0]
     _require_installable(bundle)
     repo.record_channel_event(session, row_area.id, bundle.id, "stable", "promoted", body.reason, principal.key_id)
+    session.commit()
+    enqueue_tracking(row_area.id)  # after the commit: the MLflow aliases follow the channels
     return _public(request, bundle, row_area.name, session=session)
 
 
@@ -136,6 +139,8 @@ def rollback(area: str, body: RollbackRequest, request: Request, session: Sessio
             raise ApiError(409, "nothing_to_roll_back_to", f"area {area} has no earlier stable bundle")
     _require_installable(target)
     repo.record_channel_event(session, row_area.id, target.id, "stable", "rolled_back", body.reason, principal.key_id)
+    session.commit()
+    enqueue_tracking(row_area.id)
     return _public(request, target, row_area.name, session=session)
 
 
