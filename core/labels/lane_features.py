@@ -4,7 +4,9 @@ Lane sequences (Apollo's cruise model reads the same quantities): for each candi
 `lane_feature_points` centreline points every `lane_feature_spacing_m` ahead of the obstacle's
 projection onto the sequence, each as (forward_m, left_m) in the obstacle's frame, the lane heading
 minus the obstacle heading, and the curvature (heading change over `curvature_window_m`, 1/m, left
-positive); plus the obstacle's own lateral offset and heading difference at its projection.
+positive); plus the obstacle's own lateral offset and heading difference at its projection; plus the
+next stop line ahead on the sequence within its length (a map regulation: traffic light, stop, yield,
+priority, all-way stop) as its distance and its rule.
 
 Junction exits (Apollo's junction model): per sector slot, the exit lane's start point in the
 obstacle's frame, its distance and the exit heading minus the obstacle heading, with the mask.
@@ -21,6 +23,10 @@ from core.labels.config import LabelConfig
 from core.labels.junction_exit import ExitLabels
 from core.labels.lane_assignment import Assignment
 from core.labels.lane_geometry import LaneGeometry, wrap
+from core.maps.model import REGULATION_KINDS
+
+# A stop line this far behind the obstacle's projection is the one it is stopped at, not one passed.
+STOP_BEHIND_M = 1.0
 
 
 def lane_sequence_features(
@@ -28,17 +34,21 @@ def lane_sequence_features(
 ) -> dict[str, np.ndarray]:
     """lane_seq_points (N, K, P, 4) float32, lane_seq_points_valid (N, K, P) bool (the point lies on
     the sequence, not past its end), lane_seq_offset (N, K, 2) float32 (lateral_m, heading_diff_rad),
-    lane_seq_mask (N, K) bool."""
+    lane_seq_mask (N, K) bool, lane_seq_stop_m (N, K) float32 (metres along the sequence to the next
+    stop line; 0 where there is none) and lane_seq_stop_rule (N, K) int8 (0: none, else 1 + the rule's
+    index in REGULATION_KINDS)."""
     n, k = cands.ids.shape
     p = config.lane_feature_points
     points = np.zeros((n, k, p, 4), np.float32)
     points_valid = np.zeros((n, k, p), bool)
     offset = np.zeros((n, k, 2), np.float32)
+    stop_m = np.zeros((n, k), np.float32)
+    stop_rule = np.zeros((n, k), np.int8)
     mask = cands.ids >= 0
     rows, cols = np.nonzero(mask)
     if len(rows) == 0:
         return {"lane_seq_points": points, "lane_seq_points_valid": points_valid, "lane_seq_offset": offset,
-                "lane_seq_mask": mask}
+                "lane_seq_mask": mask, "lane_seq_stop_m": stop_m, "lane_seq_stop_rule": stop_rule}
     seq = cands.ids[rows, cols]
     poly = _Polylines(geom, cands.sequences)
     start_lane = poly.first_lane[seq]
@@ -61,8 +71,35 @@ def lane_sequence_features(
     points[rows, cols, :, 1] = -dx * s + dy * c
     points[rows, cols, :, 2] = wrap(heading - h_obs[:, None])
     points[rows, cols, :, 3] = wrap(hi - lo) / w
+    for code in np.unique(seq).tolist():
+        stations, rules = _route_stops(geom, cands.sequences[code])
+        if not len(stations):
+            continue
+        at = np.flatnonzero(seq == code)
+        nxt = np.searchsorted(stations, s0[at] - STOP_BEHIND_M)
+        ahead = nxt < len(stations)
+        hit = at[ahead]
+        stop_m[rows[hit], cols[hit]] = np.maximum(stations[nxt[ahead]] - s0[hit], 0.0)
+        stop_rule[rows[hit], cols[hit]] = rules[nxt[ahead]]
     return {"lane_seq_points": points, "lane_seq_points_valid": points_valid, "lane_seq_offset": offset,
-            "lane_seq_mask": mask}
+            "lane_seq_mask": mask, "lane_seq_stop_m": stop_m, "lane_seq_stop_rule": stop_rule}
+
+
+def _route_stops(geom: LaneGeometry, route: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(stations along the route, rule codes) of the regulations on its lanes, by station; memoised."""
+    memo = geom.memo.setdefault("route_stops", {})
+    hit = memo.get(route)
+    if hit is None:
+        lanes = geom.index.graph.lanes
+        base, stations, rules = 0.0, [], []
+        for lc in route:
+            for r in lanes[geom.lane_ids[lc]].regulations:
+                stations.append(base + r.s_m)
+                rules.append(1 + REGULATION_KINDS.index(r.kind))
+            base += float(geom.arclength[lc][-1])
+        order = np.argsort(stations, kind="stable")
+        hit = memo[route] = (np.asarray(stations, np.float64)[order], np.asarray(rules, np.int8)[order])
+    return hit
 
 
 def junction_exit_features(batch: TrackBatch, geom: LaneGeometry, exits: ExitLabels) -> dict[str, np.ndarray]:
