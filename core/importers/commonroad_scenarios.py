@@ -31,13 +31,13 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import ConfigError, ImportDataError, MapImportError
+from core.grouping import connected_groups
 from core.importers.alignment import Translation, solve_translation
 from core.importers.commonroad_xml import CrScenario, read_scenario
 from core.importers.overlap import (
     DEFAULT_OVERLAP,
     AlignedTrack,
     OverlapConfig,
-    connected_groups,
     shared_vehicles,
 )
 from core.importers.staging import staged_directory

@@ -16,6 +16,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.strtree import STRtree
 
+from core.grouping import connected_groups
 from core.maps.model import Junction, Lane, LaneGraph
 
 MIN_OVERLAP_M2 = 0.5  # below this, two lane polygons only touch (shared bounds, rounding of the geometry)
@@ -31,15 +32,8 @@ def derive_junctions(graph: LaneGraph, turning: set[str] = frozenset(), reverse_
     if not ids:
         return
     polygons = np.array([_polygon(graph.lanes[k]) for k in ids], dtype=object)
-    parent = {k: k for k in ids}
-
-    def find(k: str) -> str:
-        while parent[k] != k:
-            parent[k] = parent[parent[k]]
-            k = parent[k]
-        return k
-
     members: set[str] = set()
+    edges: list[tuple[str, str]] = []
     tree = STRtree(polygons)
     left, right = tree.query(polygons, predicate="intersects")
     for i, j in zip(left.tolist(), right.tolist(), strict=True):
@@ -51,17 +45,14 @@ def derive_junctions(graph: LaneGraph, turning: set[str] = frozenset(), reverse_
         if shapely.area(shapely.intersection(polygons[i], polygons[j])) <= MIN_OVERLAP_M2:
             continue
         members.update((a, b))
-        parent[find(a)] = find(b)
+        edges.append((a, b))
     index = {k: i for i, k in enumerate(ids)}
     for k in sorted(turning & set(ids)):
         members.add(k)
         for j in tree.query(polygons[index[k]], predicate="intersects").tolist():
             if ids[j] in members and ids[j] != k and not _related(graph.lanes[k], graph.lanes[ids[j]], reverse_suffix):
-                parent[find(k)] = find(ids[j])
-    groups: dict[str, list[str]] = {}
-    for k in sorted(members):
-        groups.setdefault(find(k), []).append(k)
-    for group in sorted(groups.values()):
+                edges.append((k, ids[j]))
+    for group in connected_groups(sorted(members), edges):
         junction_id = JUNCTION_PREFIX + group[0]
         union = shapely.union_all([polygons[index[k]] for k in group])
         outline = union if union.geom_type == "Polygon" else union.convex_hull

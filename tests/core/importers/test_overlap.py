@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.importers.overlap import AlignedTrack, connected_groups, shared_vehicles
+from core.grouping import connected_groups
+from core.importers.overlap import AlignedTrack, shared_vehicles
 
 
 def _track(tid: str, steps: range, xy: np.ndarray) -> AlignedTrack:
