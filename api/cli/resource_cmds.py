@@ -33,6 +33,9 @@ def _emit(data: Any) -> None:
 
 
 def _table(title: str, columns: list[str], rows: list[list[Any]]) -> None:
+    if not rows:
+        console.print(f"{title}: none")
+        return
     table = Table(title=title, title_justify="left")
     for c in columns:
         table.add_column(c, overflow="fold")
@@ -237,7 +240,7 @@ def logs_list(
     rows = client(url, key).logs(area, status)
     if as_json:
         return _emit(rows)
-    _table(f"{area}: logs" + (f" ({status})" if status else ""),
+    _table(f"{area}: logs" + (f" {status}" if status else ""),
            ["id", "file", "status", "reason", "MB", "road test"],
            [[r["id"], r["filename"], r["status"], r["reason"], f"{r['size_bytes'] / 1e6:.1f}", r["road_test_id"]]
             for r in rows])

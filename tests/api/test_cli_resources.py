@@ -99,6 +99,7 @@ def test_area_map_logs_and_jobs_without_curl(cli, tmp_path):
     assert rows[0]["reason"][:20] in cli("logs", "show", "cli-walk", rows[0]["id"]).output
     assert json.loads(cli("areas", "show", "cli-walk", "--json").output)["log_counts"] == {"valid": 3, "rejected": 1}
     cli("logs", "list", "cli-walk", "--status", "lost", code=2)
+    assert "cli-walk: logs validating: none" in cli("logs", "list", "cli-walk", "--status", "validating").output
 
     # Jobs: one followed to success, one cancelled and retried to success.
     models = [arg for name in BASELINES for arg in ("--model", name)]
