@@ -37,8 +37,9 @@ def _table(title: str, columns: list[str], rows: list[list[Any]]) -> None:
         console.print(f"{title}: none")
         return
     table = Table(title=title, title_justify="left")
-    for c in columns:
-        table.add_column(c, overflow="fold")
+    for i, c in enumerate(columns):
+        # The first column is an id or a name that people copy: never folded across lines.
+        table.add_column(c, overflow="fold", no_wrap=i == 0)
     for r in rows:
         table.add_row(*("" if v is None else str(v) for v in r))
     console.print(table)
