@@ -85,6 +85,7 @@ class SceneRecording:
         self._writer = foxglove.open_mcap(self._tmp, allow_overwrite=True, context=self.context)
         self._scene = {k: SceneUpdateChannel(t, context=self.context) for k, t in TOPICS.items()}
         self._json: dict[str, foxglove.Channel] = {}
+        self._xy: dict[str, np.ndarray] = {}  # each track's (N, 2) points, built once, not once per frame
 
     def __enter__(self) -> SceneRecording:
         return self
@@ -134,7 +135,9 @@ class SceneRecording:
             x, y, h = float(tr.x[i]), float(tr.y[i]), float(tr.heading[i])
             past = np.searchsorted(tr.timestamps_ns, stamp_ns - int(HISTORY_S * 1e9))
             future = np.searchsorted(tr.timestamps_ns, stamp_ns + int(FUTURE_S * 1e9), side="right")
-            xy = np.column_stack([tr.x, tr.y])
+            xy = self._xy.get(track_id)
+            if xy is None:
+                xy = self._xy[track_id] = np.column_stack([tr.x, tr.y])
             lines = [_line(xy[past:i + 1], rgb, 0.8, 0.15)] if i > past else []
             boxes.append(SceneEntity(
                 timestamp=t, frame_id=FRAME, id=track_id, lines=lines,

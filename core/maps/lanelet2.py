@@ -28,6 +28,7 @@ from core.maps.import_options import ImportReport, MapImportOptions
 from core.maps.junctions import derive_junctions
 from core.maps.lanelet2_rules import read_regulations
 from core.maps.model import Crosswalk, Lane, LaneGraph
+from core.maps.osm import node_coords, osm_tags
 from core.maps.validate import validate_lane_graph
 from core.maps.xml_input import local_name, parse_float, parse_xml
 
@@ -89,7 +90,7 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
     turning: set[str] = set()
     referring: dict[str, list[str]] = {}  # regulatory element id → the lanelets that list it
     for relation in root.findall("relation"):
-        tags = _tags(relation)
+        tags = osm_tags(relation)
         relation_id = relation.get("id", "")
         if relation_id in lanelets or relation_id in crosswalks:
             raise MapImportError("duplicate relation id", relation=relation_id)
@@ -103,7 +104,7 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
                 continue
             left, right = _align(left, right, xy)
             if tags.get("subtype") == "crosswalk":
-                ring = np.vstack([_coords(left.nodes, xy), _coords(right.nodes, xy)[::-1]])
+                ring = np.vstack([node_coords(left.nodes, xy), node_coords(right.nodes, xy)[::-1]])
                 crosswalks[relation_id] = Crosswalk(id=relation_id, polygon=ring)
                 continue
             speed = _speed_limit(tags.get("speed_limit"), relation_id, options.strict, report)
@@ -130,9 +131,6 @@ def parse_lanelet2_osm(xml: bytes, origin: tuple[float, float] | None = None,
     validate_lane_graph(graph)
     return graph
 
-
-def _tags(element: ET.Element) -> dict[str, str]:
-    return {t.get("k", ""): t.get("v", "") for t in element.findall("tag")}
 
 
 def _georeference_origin(text: str) -> tuple[float, float] | None:
@@ -189,7 +187,7 @@ def _node_positions(
     if not nodes:
         raise MapImportError("Lanelet2 map has no nodes")
     ids = [n.get("id", "") for n in nodes]
-    tags = [_tags(n) for n in nodes]
+    tags = [osm_tags(n) for n in nodes]
     if all("local_x" in t and "local_y" in t for t in tags):
         local = [
             (parse_float(t["local_x"], "local_x", node=i), parse_float(t["local_y"], "local_y", node=i))
@@ -303,9 +301,6 @@ def _chain(pieces: list[list[str]]) -> list[str] | None:
     return chain if len(set(chain)) == len(chain) else None
 
 
-def _coords(nodes: list[str], xy: dict[str, np.ndarray]) -> np.ndarray:
-    return np.asarray([xy[n] for n in nodes], dtype=np.float64)
-
 
 def _middle(points: np.ndarray) -> np.ndarray:
     return points[len(points) // 2] if len(points) > 2 else 0.5 * (points[0] + points[-1])
@@ -318,7 +313,7 @@ def _flip(bound: _Bound) -> _Bound:
 def _align(left: _Bound, right: _Bound, xy: dict[str, np.ndarray]) -> tuple[_Bound, _Bound]:
     """Orient both bounds in the driving direction, as Lanelet2 does: a shared way keeps one direction in
     the file, so the lanelet that drives against it sees it inverted."""
-    left_pts, right_pts = _coords(left.nodes, xy), _coords(right.nodes, xy)
+    left_pts, right_pts = node_coords(left.nodes, xy), node_coords(right.nodes, xy)
     if signed_side(left_pts, _middle(right_pts)) >= 0.0:
         left = _flip(left)
     if signed_side(right_pts, _middle(left_pts)) <= 0.0:
@@ -334,10 +329,10 @@ def _lane(
     xy: dict[str, np.ndarray],
     speed: float | None,
 ) -> Lane:
-    left_pts, right_pts = _coords(left.nodes, xy), _coords(right.nodes, xy)
+    left_pts, right_pts = node_coords(left.nodes, xy), node_coords(right.nodes, xy)
     centerline, width_m = midline_and_width(left_pts, right_pts)
     if center is not None:
-        given = _coords(center, xy)
+        given = node_coords(center, xy)
         # A centerline way is drawn in either direction; it runs the way the bounds run.
         starts_at_end = np.linalg.norm(given[0] - centerline[-1]) < np.linalg.norm(given[0] - centerline[0])
         centerline = given[::-1] if starts_at_end else given
@@ -430,4 +425,4 @@ def _outer_ring(
             raise MapImportError("outer ways of the multipolygon do not form a ring", area=relation_id)
     if ring[0] == ring[-1]:
         ring = ring[:-1]
-    return _coords(ring, xy)
+    return node_coords(ring, xy)

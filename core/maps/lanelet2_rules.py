@@ -24,6 +24,7 @@ from shapely.geometry import LineString
 from core.errors import MapImportError
 from core.maps.import_options import ImportReport
 from core.maps.model import Lane, Regulation
+from core.maps.osm import node_coords, osm_tags
 
 # Traffic-sign codes (Lanelet2's `subtype` or `sign_type` of the sign), by country prefix as Lanelet2 writes them.
 STOP_SIGNS = {"de206", "usr1-1", "r1-1", "stop"}
@@ -36,9 +37,9 @@ def read_regulations(root: ET.Element, lanes: dict[str, Lane], referring: dict[s
                      report: ImportReport) -> None:
     """Add each regulatory element's rules to `lanes`; `referring` maps an element id to the lanelets
     that list it as their `regulatory_element` member."""
-    way_tags = {w.get("id", ""): _tags(w) for w in root.findall("way")}
+    way_tags = {w.get("id", ""): osm_tags(w) for w in root.findall("way")}
     for relation in root.findall("relation"):
-        tags = _tags(relation)
+        tags = osm_tags(relation)
         if tags.get("type") != "regulatory_element":
             continue
         element_id = relation.get("id", "")
@@ -57,7 +58,7 @@ def read_regulations(root: ET.Element, lanes: dict[str, Lane], referring: dict[s
             line = lines[yields.index(lane_id)] if (kind == "all_way_stop" and len(lines) == len(yields)
                                                     and lane_id in yields) else None
             candidates = [line] if line is not None else ([] if kind == "priority" else lines)
-            s_m = _stop_s(lane, [_coords(c, xy) for c in candidates])
+            s_m = _stop_s(lane, [node_coords(c, xy) for c in candidates])
             if s_m is None:
                 s_m = _length(lane)
                 if candidates:
@@ -129,9 +130,3 @@ def _members(relation: ET.Element) -> dict[str, list[str]]:
     return out
 
 
-def _tags(element: ET.Element) -> dict[str, str]:
-    return {t.get("k", ""): t.get("v", "") for t in element.findall("tag")}
-
-
-def _coords(nodes: list[str], xy: dict[str, np.ndarray]) -> np.ndarray:
-    return np.asarray([xy[n] for n in nodes], dtype=np.float64)
