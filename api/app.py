@@ -12,7 +12,7 @@ from api.body_limit import BodyLimit
 from api.dashboard.install import install_dashboard
 from api.errors import install_error_handlers
 from api.prometheus import RequestTimer
-from api.routers import areas, bundles, health, jobs, logs, maps, prometheus
+from api.routers import areas, bundles, health, jobs, logs, maps, prometheus, uploads
 from api.security_headers import SecurityHeaders
 
 DESCRIPTION = """Fleetcast turns drive logs of a geo-fenced area into evaluated, versioned trajectory-prediction
@@ -37,7 +37,7 @@ def create_app() -> FastAPI:
     app.add_middleware(BodyLimit)
     app.add_middleware(SecurityHeaders)
     app.add_middleware(RequestTimer)
-    for module in (health, prometheus, areas, maps, logs, bundles):
+    for module in (health, prometheus, areas, maps, logs, uploads, bundles):
         for name in ("router", "upload_router", "area_router", "keys_router"):
             if hasattr(module, name):
                 app.include_router(getattr(module, name))

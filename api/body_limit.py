@@ -22,8 +22,10 @@ from api.errors import ApiError
 from storage.db import session_scope
 from storage.settings import get_settings
 
-# The two file uploads: they stream to disk or memory under their own caps (docs/api.md).
-UPLOADS = (("POST", re.compile(r"^/v1/areas/[^/]+/logs/?$")), ("PUT", re.compile(r"^/v1/areas/[^/]+/map/?$")))
+# The file uploads: they stream to disk or memory under their own caps (docs/api.md); a tus PATCH is
+# one part of a resumable upload (Settings.upload_part_max_bytes).
+UPLOADS = (("POST", re.compile(r"^/v1/areas/[^/]+/logs/?$")), ("PUT", re.compile(r"^/v1/areas/[^/]+/map/?$")),
+           ("PATCH", re.compile(r"^/v1/areas/[^/]+/uploads/[^/]+/?$")))
 WITH_BODY = frozenset({"POST", "PUT", "PATCH", "DELETE"})
 
 

@@ -85,6 +85,36 @@ class LogPublic(BaseModel):
     created_at: datetime
 
 
+class UploadPublic(BaseModel):
+    """A resumable upload: `offset_bytes` is what the service holds (tus); `log_id` is set once it is a log."""
+
+    model_config = ConfigDict(from_attributes=True)
+    id: str
+    protocol: Literal["tus", "s3_multipart"]
+    state: Literal["open", "assembling", "completed", "failed"]
+    reason: str | None
+    filename: str
+    size_bytes: int
+    sha256: str
+    offset_bytes: int
+    part_count: int
+    part_bytes: int
+    log_id: str | None
+    created_at: datetime
+    expires_at: datetime
+
+
+class DirectUploadCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    size_bytes: int = Field(gt=0)
+    sha256: str = Field(pattern="^[0-9a-fA-F]{64}$")
+    filename: str = Field("", max_length=255)
+    obstacles_topic: str | None = Field(None, max_length=255)
+    pose_topic: str | None = Field(None, max_length=255)
+    plan_topic: str | None = Field(None, max_length=255)
+    metadata_topic: str | None = Field(None, max_length=255)
+
+
 MAX_JOB_LOGS = 5000  # log ids of one job, training and held out each (docs/api.md)
 LogId = Annotated[str, Field(max_length=64)]
 Name = Annotated[str, Field(max_length=64)]

@@ -24,6 +24,21 @@ def log_blob(area_id: str, sha256: str) -> str:
     return f"logs/{area_id}/{sha256}.mcap"
 
 
+def upload_prefix(upload_id: str) -> str:
+    """Everything a resumable upload stores before it becomes a log (its parts, or its S3 object)."""
+    return f"uploads/{upload_id}/"
+
+
+def upload_part(upload_id: str, offset: int) -> str:
+    """One tus PATCH body, named by the offset it starts at: sorted names are the file's order."""
+    return f"{upload_prefix(upload_id)}part-{offset:015d}"
+
+
+def upload_object(upload_id: str) -> str:
+    """An S3 multipart upload's object, assembled by the bucket, until a worker has verified it."""
+    return f"{upload_prefix(upload_id)}object"
+
+
 def map_source_blob(area_id: str, sha256: str) -> str:
     """A map upload as it was sent, before validation."""
     return f"maps/{area_id}/source/{sha256}"

@@ -77,6 +77,13 @@ class LocalBlobStore:
         with self.writer(key) as out:
             out.write(data)
 
+    def copy(self, source: str, key: str) -> None:
+        try:
+            with self.writer(key) as out, open(self._path(source), "rb") as src:
+                shutil.copyfileobj(src, out, 1024 * 1024)
+        except FileNotFoundError as e:
+            raise BlobNotFound("blob not found", key=source) from e
+
     def get_bytes(self, key: str) -> bytes:
         try:
             return self._path(key).read_bytes()
@@ -119,20 +126,35 @@ class LocalBlobStore:
 def blob_store_from_settings(settings) -> BlobStore:  # noqa: ANN001
     if settings.storage_backend == "local":
         return LocalBlobStore(settings.storage_dir)
+    from storage.blobs_s3 import S3BlobStore
+
+    return S3BlobStore(s3_client(settings), settings.s3_bucket, settings.home_dir / "spool")
+
+
+def s3_client(settings, endpoint_url: str | None = None):  # noqa: ANN001, ANN201 - Settings, a boto3 client
     import boto3
     from botocore.config import Config
 
-    from storage.blobs_s3 import S3BlobStore
-
-    client = boto3.client(
+    return boto3.client(
         "s3",
-        endpoint_url=settings.s3_endpoint_url,
+        endpoint_url=endpoint_url or settings.s3_endpoint_url,
         region_name=settings.s3_region,
         aws_access_key_id=settings.s3_access_key_id,
         aws_secret_access_key=settings.s3_secret_access_key,
-        config=Config(retries={"max_attempts": 5, "mode": "standard"}, connect_timeout=5, read_timeout=60),
+        config=Config(retries={"max_attempts": 5, "mode": "standard"}, connect_timeout=5, read_timeout=60,
+                      signature_version="s3v4"),
     )
-    return S3BlobStore(client, settings.s3_bucket, settings.home_dir / "spool")
+
+
+def direct_uploads(settings):  # noqa: ANN001, ANN201 - Settings → S3Multipart | None
+    """Multipart uploads straight to the bucket, where the backend is S3; None on the local backend."""
+    if settings.storage_backend != "s3":
+        return None
+    from storage.s3_multipart import S3Multipart
+
+    client = s3_client(settings)
+    public = settings.s3_public_endpoint_url
+    return S3Multipart(client, s3_client(settings, public) if public else client, settings.s3_bucket)
 
 
 _store_cache: dict[tuple, BlobStore] = {}

@@ -71,6 +71,16 @@ class S3BlobStore:
         with self.writer(key) as out:
             out.write(data)
 
+    def copy(self, source: str, key: str) -> None:
+        """Inside the bucket (the managed copy: multipart past 5 GB); no byte comes through this host."""
+        from boto3.exceptions import S3UploadFailedError
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        try:
+            self.client.copy({"Bucket": self.bucket, "Key": check_key(source)}, self.bucket, check_key(key))
+        except (ClientError, BotoCoreError, S3UploadFailedError) as e:
+            raise self._fail("copy", key, e) from e
+
     def get_bytes(self, key: str) -> bytes:
         with self.open_read(key) as fh:
             return fh.read()

@@ -77,6 +77,33 @@ class DriveLogRecord(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
+class UploadSession(Base):
+    """A resumable upload (docs/api.md, "Resumable uploads"): the tus protocol through the API, or an S3
+    multipart upload straight to the bucket. It becomes a log only once a worker has read the whole file
+    back and found the size and sha256 that the client declared at creation."""
+
+    __tablename__ = "upload_sessions"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    area_id: Mapped[str] = mapped_column(ForeignKey("areas.id"), index=True)
+    protocol: Mapped[str] = mapped_column(String(16))  # tus | s3_multipart
+    # open → assembling → completed (log_id set) | failed (reason); open ones expire (the reaper)
+    state: Mapped[str] = mapped_column(String(16), default="open", index=True)
+    reason: Mapped[str | None] = mapped_column(Text, default=None)
+    filename: Mapped[str] = mapped_column(String(255), default="")
+    topics: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    size_bytes: Mapped[int] = mapped_column(BigInteger)  # declared
+    sha256: Mapped[str] = mapped_column(String(64), index=True)  # declared
+    offset_bytes: Mapped[int] = mapped_column(BigInteger, default=0)  # tus: bytes stored so far
+    part_count: Mapped[int] = mapped_column(Integer, default=0)  # tus: stored parts; s3: expected parts
+    part_bytes: Mapped[int] = mapped_column(BigInteger, default=0)  # s3: the size of every part but the last
+    s3_upload_id: Mapped[str | None] = mapped_column(String(1024), default=None)
+    log_id: Mapped[str | None] = mapped_column(String(32), default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
 class Job(Base):
     __tablename__ = "jobs"
 

@@ -18,6 +18,7 @@ from storage.models import (
     JobStage,
     JobStagePart,
     MapVersion,
+    UploadSession,
     utcnow,
 )
 
@@ -101,6 +102,68 @@ def claim_log_validation(session: Session, log_id: str) -> bool:
         .values(status="validating")
     )
     return res.rowcount == 1
+
+
+# Resumable uploads
+def upload_by_id(session: Session, upload_id: str) -> UploadSession | None:
+    return session.get(UploadSession, upload_id)
+
+
+def open_upload_by_sha(session: Session, area_id: str, sha256: str, protocol: str,
+                       size_bytes: int) -> UploadSession | None:
+    """An unfinished session for the same file: a second client, or a client that lost its state, resumes it."""
+    return session.scalar(
+        select(UploadSession).where(UploadSession.area_id == area_id, UploadSession.sha256 == sha256,
+                                    UploadSession.protocol == protocol, UploadSession.size_bytes == size_bytes,
+                                    UploadSession.state == "open", UploadSession.expires_at > utcnow())
+        .order_by(UploadSession.created_at.desc()).limit(1))
+
+
+def count_open_uploads(session: Session, area_id: str) -> int:
+    return int(session.scalar(select(func.count()).select_from(UploadSession).where(
+        UploadSession.area_id == area_id, UploadSession.state == "open", UploadSession.expires_at > utcnow())) or 0)
+
+
+def advance_upload(session: Session, upload_id: str, from_offset: int, to_offset: int, expires_at: datetime) -> bool:
+    """Record a stored part, only if no other request moved the offset meanwhile (tus PATCH)."""
+    res = session.execute(
+        update(UploadSession)
+        .where(UploadSession.id == upload_id, UploadSession.state == "open",
+               UploadSession.offset_bytes == from_offset)
+        .values(offset_bytes=to_offset, part_count=UploadSession.part_count + 1, updated_at=utcnow(),
+                expires_at=expires_at))
+    return res.rowcount == 1
+
+
+def claim_upload_assembly(session: Session, upload_id: str) -> bool:
+    """open → assembling, once: the request that finishes the file hands it to a worker."""
+    res = session.execute(update(UploadSession)
+                          .where(UploadSession.id == upload_id, UploadSession.state == "open")
+                          .values(state="assembling", updated_at=utcnow()))
+    return res.rowcount == 1
+
+
+def finish_upload(session: Session, upload_id: str, state: str, *, log_id: str | None = None,
+                  reason: str | None = None) -> bool:
+    res = session.execute(update(UploadSession)
+                          .where(UploadSession.id == upload_id, UploadSession.state == "assembling")
+                          .values(state=state, log_id=log_id, reason=reason, updated_at=utcnow()))
+    return res.rowcount == 1
+
+
+def expire_uploads(session: Session, now: datetime) -> list[UploadSession]:
+    """Open sessions past their expiry become `failed`; returns them, for their parts to be removed."""
+    rows = list(session.scalars(select(UploadSession).where(UploadSession.state == "open",
+                                                            UploadSession.expires_at <= now)))
+    for row in rows:
+        row.state, row.reason, row.updated_at = "failed", "expired before it was finished", now
+    return rows
+
+
+def stale_assemblies(session: Session, cutoff: datetime) -> list[UploadSession]:
+    """Sessions handed to a worker that has not finished them since `cutoff` (lost task, broker down)."""
+    return list(session.scalars(select(UploadSession).where(UploadSession.state == "assembling",
+                                                            UploadSession.updated_at < cutoff)))
 
 
 # Jobs

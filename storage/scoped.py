@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from sqlalchemy import ColumnElement, select, true
 from sqlalchemy.orm import Session
 
-from storage.models import Area, Bundle, DriveLogRecord, Job
+from storage.models import Area, Bundle, DriveLogRecord, Job, UploadSession
 
 ALL_AREAS = "*"
 
@@ -60,3 +60,10 @@ def logs(session: Session, scope: AreaScope, area_id: str, ids: Sequence[str]) -
     q = (select(DriveLogRecord).join(Area, DriveLogRecord.area_id == Area.id)
          .where(DriveLogRecord.id.in_(list(ids)), DriveLogRecord.area_id == area_id, scope.clause()))
     return {r.id: r for r in session.scalars(q)}
+
+
+def upload(session: Session, scope: AreaScope, area_id: str, upload_id: str) -> UploadSession | None:
+    """A resumable upload of area `area_id` (in scope)."""
+    q = (select(UploadSession).join(Area, UploadSession.area_id == Area.id)
+         .where(UploadSession.id == upload_id, UploadSession.area_id == area_id, scope.clause()))
+    return session.scalar(q)

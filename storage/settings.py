@@ -31,6 +31,9 @@ class Settings(BaseSettings):
     s3_region: str = "us-east-1"
     s3_access_key_id: str | None = None
     s3_secret_access_key: str | None = None
+    # The endpoint that vehicles and depots reach the bucket at, for presigned part URLs; None: the one
+    # above (they differ behind a proxy, or in compose, where the service says http://s3:9000).
+    s3_public_endpoint_url: str | None = None
 
     max_upload_bytes: int = 4 * 1024**3
     max_body_bytes: int = 1024 * 1024  # every request body but the log and map uploads (api/body_limit.py)
@@ -45,6 +48,15 @@ class Settings(BaseSettings):
     # Empty: none is, and every caller is the address it connects from (docs/api.md, "Security").
     trusted_proxies: str = ""
     upload_chunk_bytes: int = 1024 * 1024
+    # Resumable uploads (docs/api.md, "Resumable uploads"): how long an unfinished one is kept after its
+    # last part, the largest tus PATCH body (one part: what an interruption costs at most), the part size
+    # of direct S3 uploads, and how many unfinished ones an area may have at once (each holds storage).
+    upload_session_ttl_s: float = Field(24 * 3600.0, gt=0)
+    upload_part_max_bytes: int = Field(64 * 1024**2, ge=1024)
+    direct_part_bytes: int = Field(64 * 1024**2, ge=5 * 1024**2)
+    max_open_uploads_per_area: int = Field(64, ge=1)
+    # A presigned part URL's lifetime; a client asks again for the parts it has not sent yet.
+    presigned_url_lifetime_s: int = Field(3600, ge=60, le=7 * 24 * 3600)
     # A map is parsed in a child process of the worker under these caps (workers/map_parse.py): address
     # space (Python and numpy take about 0.5 GiB of it) and wall time. The element limits of
     # docs/map-format.md keep every valid map well inside both.

@@ -28,6 +28,8 @@ class Reaped:
     stages: int = 0
     jobs: int = 0
     temp_files: int = 0
+    uploads_expired: int = 0
+    uploads_requeued: int = 0
 
 
 def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
@@ -50,7 +52,43 @@ def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
             if repo.fail_stalled_job(s, job.id, stall_cutoff, reason):
                 jobs += 1
                 _restart_or_leave(s, job.id, reason, job.run < settings.stage_max_attempts, settings)
-    return Reaped(stages, jobs, clean_temporaries(settings))
+    expired, requeued = reap_uploads(settings, now)
+    return Reaped(stages, jobs, clean_temporaries(settings), expired, requeued)
+
+
+def reap_uploads(settings: Settings, now: datetime) -> tuple[int, int]:
+    """Unfinished resumable uploads past their expiry lose their stored parts (and their S3 multipart
+    upload); finished ones whose verification task was lost are queued again."""
+    from storage import artifact_keys
+    from storage.blobs import direct_uploads, get_blob_store
+    from workers.pipeline import enqueue_upload_assembly
+
+    with session_scope() as s:
+        expired = [(u.id, u.s3_upload_id) for u in repo.expire_uploads(s, now)]
+    store = get_blob_store()
+    for upload_id, s3_upload_id in expired:
+        for key in store.list(artifact_keys.upload_prefix(upload_id)):
+            store.delete(key)
+        multipart = direct_uploads(settings) if s3_upload_id else None
+        if multipart is not None:
+            try:
+                multipart.abort(artifact_keys.upload_object(upload_id), s3_upload_id)
+            except Exception as e:  # noqa: BLE001 - already aborted or gone: nothing is left to remove
+                log.warning("upload %s: abort of its S3 multipart upload failed: %s", upload_id, e)
+    cutoff = now - timedelta(seconds=settings.stage_heartbeat_timeout_s)
+    with session_scope() as s:
+        stale = []
+        for u in repo.stale_assemblies(s, cutoff):
+            u.updated_at = now  # one re-queue per timeout, not one per pass while it runs
+            stale.append(u.id)
+    requeued = 0
+    for upload_id in stale:
+        try:
+            enqueue_upload_assembly(upload_id)
+            requeued += 1
+        except Exception as e:  # noqa: BLE001 - the broker is down: the next pass tries again
+            log.warning("upload %s: could not queue its verification again: %s", upload_id, e)
+    return len(expired), requeued
 
 
 def _restart_or_leave(session, job_id: str, reason: str, may_restart: bool, settings: Settings) -> None:  # noqa: ANN001

@@ -17,6 +17,7 @@ from storage import repositories as repo
 from storage.blobs import StorageError, get_blob_store
 from storage.db import session_scope
 from storage.settings import get_settings
+from workers import ingest
 from workers.celery_app import celery_app
 from workers.context import load_context
 from workers.heartbeat import heartbeat
@@ -65,6 +66,14 @@ def validate_log(self: Task, log_id: str) -> None:
             return
         raise
     _decide(log_id, "valid", None, log_stats(decoded), decoded.metadata.road_test_id)
+
+
+@celery_app.task(name="fleetcast.assemble_upload", acks_late=True, reject_on_worker_lost=True,
+                 autoretry_for=(StorageError,), retry_backoff=2, retry_backoff_max=60, max_retries=6)
+def assemble_upload(upload_id: str) -> str | None:
+    """A finished resumable upload, read back and checked against its declared size and sha256, becomes a
+    log (workers/ingest.py). Storage errors are retried; the reaper re-queues one left assembling."""
+    return ingest.assemble_upload(upload_id)
 
 
 def _decide(log_id: str, status: str, reason: str | None, stats: dict | None = None,

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import typer
 
-from api.cli.client import FleetcastClient
+from api.cli.client import ClientError, FleetcastClient
 from api.cli.render import JobProgressDisplay, console, print_report, upload_progress
+from api.cli.resumable_client import ResumableUploader, UploadOutcome, file_sha256
 from storage.settings import get_settings
 
 URL = typer.Option(None, "--url", envvar="FLEETCAST_URL", help="Server URL [default: http://127.0.0.1:8000]")
@@ -27,22 +28,54 @@ def client(url: str | None, key: str | None) -> FleetcastClient:
 def upload(
     area: str = typer.Argument(...), files: list[Path] = typer.Argument(..., exists=True, dir_okay=False),
     wait: bool = typer.Option(True, help="Wait until each log is validated"),
+    via: str = typer.Option("auto", help="auto: straight to the bucket where the service stores on S3, else "
+                            "resumable through the API (tus); direct, tus, or single (one request, no resume)"),
+    part_mib: int = typer.Option(16, min=1, max=64, help="Part size of a resumable upload through the API, MiB"),
     obstacles_topic: str | None = typer.Option(None), url: str | None = URL, key: str | None = KEY,
 ) -> None:
-    """Upload MCAP drive logs to an area."""
+    """Upload MCAP drive logs to an area. Resumable by default: run it again after an interruption and it
+    continues where the service stopped receiving; failed requests are retried with backoff."""
+    if via not in ("auto", "direct", "tus", "single"):
+        raise typer.BadParameter("--via must be auto, direct, tus or single")
     c = client(url, key)
     ids = []
     with upload_progress() as progress:
+        uploader = ResumableUploader(c, part_bytes=part_mib * 1024 * 1024,
+                                     on_retry=lambda msg: progress.console.print(f"[yellow]{msg}[/yellow]"))
         for f in files:
-            task = progress.add_task(f.name, total=f.stat().st_size)
-            row = c.upload_log(area, f, on_progress=lambda sent, t=task: progress.update(t, completed=sent),
-                               obstacles=obstacles_topic)
-            ids.append(row["id"])
-            progress.console.print(f"uploaded {f.name}: log {row['id']} ({row['status']})")
+            size = f.stat().st_size
+            if via == "single":
+                task = progress.add_task(f.name, total=size)
+                row = c.upload_log(area, f, on_progress=lambda sent, t=task: progress.update(t, completed=sent),
+                                   obstacles=obstacles_topic)
+                ids.append(row["id"])
+                progress.console.print(f"uploaded {f.name}: log {row['id']} ({row['status']})")
+                continue
+            hashing = progress.add_task(f"sha256 {f.name}", total=size)
+            sha = file_sha256(f, lambda done, t=hashing: progress.update(t, completed=done))
+            progress.remove_task(hashing)
+            task = progress.add_task(f.name, total=size)
+            out = _resumable(uploader, via, area, f, sha, lambda sent, t=task: progress.update(t, completed=sent),
+                             obstacles_topic)
+            ids.append(out.log_id)
+            resumed = f", resumed at {out.resumed_from} bytes" if out.resumed_from else ""
+            progress.console.print(f"uploaded {f.name}: log {out.log_id} via {out.protocol}{resumed}, "
+                                   f"{out.parts_sent} part(s) sent, {out.retries} retried request(s)")
     if wait:
         for row in c.wait_logs(area, ids):
             reason = f" — {row['reason']}" if row["reason"] else ""
             console.print(f"{row['filename']}: {row['status']}{reason}")
+
+
+def _resumable(uploader: ResumableUploader, via: str, area: str, f: Path, sha: str, on_progress,  # noqa: ANN001
+               obstacles_topic: str | None) -> UploadOutcome:
+    if via in ("auto", "direct"):
+        try:
+            return uploader.direct(area, f, sha, on_progress, obstacles=obstacles_topic)
+        except ClientError as e:
+            if via == "direct" or e.where.get("status") != 409 or "S3 storage backend" not in str(e):
+                raise
+    return uploader.tus(area, f, sha, on_progress, obstacles=obstacles_topic)
 
 
 def follow(c: FleetcastClient, job_id: str) -> dict:

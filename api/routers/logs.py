@@ -19,7 +19,7 @@ from api.deps import (
 from api.errors import ApiError, not_found
 from api.schemas import LogPublic
 from api.services.ingest_limit import ingest_limiter
-from api.services.logs import register_log
+from api.services.queueing import enqueue_validation
 from api.services.uploads import spool_upload
 from core.logs.validate import printable
 from storage import repositories as repo
@@ -27,6 +27,8 @@ from storage import scoped
 from storage.db import session_scope
 from storage.models import DriveLogRecord
 from storage.settings import Settings
+from workers.ingest import store_spooled_log
+from workers.pipeline import enqueue_log_validation
 
 router = APIRouter(prefix="/v1/areas/{area}/logs", tags=["logs"])
 MAX_FILENAME_CHARS = 255
@@ -61,12 +63,19 @@ async def upload_log(
     path, sha, size = await spool_upload(request.stream(), settings.home_dir, settings.max_upload_bytes,
                                          ingest_limiter(settings.ingest_mb_per_s))
     try:
-        row, created = await run_in_threadpool(register_log, area_id, path, sha, size, filename, topics)
+        row, created = await run_in_threadpool(_register, area_id, path, sha, size, filename, topics)
     finally:
         path.unlink(missing_ok=True)
     if not created:
         response.status_code = 200
     return row
+
+
+def _register(area_id: str, path, sha: str, size: int, filename: str,  # noqa: ANN001 - a Path
+              topics: dict[str, str]) -> tuple[DriveLogRecord, bool]:
+    # A broker failure leaves the stored log `received`; the client is told to upload it again.
+    return store_spooled_log(area_id, path, sha, size, filename, topics,
+                             lambda log_id: enqueue_validation(enqueue_log_validation, "log", log_id))
 
 
 def _area_and_topics(credentials: Credentials, settings: Settings, area: str) -> tuple[str, dict[str, str]]:

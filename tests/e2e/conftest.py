@@ -84,6 +84,7 @@ def _production(tmp: Path) -> Iterator[Service]:
         "FLEETCAST_S3_ACCESS_KEY_ID": "testing",
         "FLEETCAST_S3_SECRET_ACCESS_KEY": "testing",
         "FLEETCAST_TRAIN_QUEUE": "gpu",  # exercise queue routing: train goes to the gpu worker
+        "FLEETCAST_DIRECT_PART_BYTES": str(5 * 1024 * 1024),  # S3's smallest part: test files of a few MiB
     })
     procs: list[subprocess.Popen] = [moto]
     try:
