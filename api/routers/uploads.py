@@ -59,7 +59,8 @@ def _location(area: str, upload_id: str) -> str:
 
 
 @router.options("", status_code=204)
-def tus_options(settings: SettingsDep) -> Response:
+def tus_options(area: str, settings: SettingsDep) -> Response:  # noqa: ARG001 - the path names the area
+    """tus discovery: the version, the extensions and the largest upload; the same for every area."""
     return Response(status_code=204, headers={**TUS_HEADERS, "Tus-Version": TUS_VERSION,
                                               "Tus-Extension": "creation,termination",
                                               "Tus-Max-Size": str(settings.max_upload_bytes)})
@@ -75,9 +76,9 @@ def create_tus_upload(
 ) -> Response:
     """tus creation. Upload-Metadata must carry `sha256` (hex) and may carry `filename` and `obstacles_topic`,
     `pose_topic`, `plan_topic`, `metadata_topic`. A file the area already holds is complete at once."""
-    _tus_version(tus_resumable)
     principal.require("admin", "uploader")
     row_area = visible_area(session, principal, area)
+    _tus_version(tus_resumable)
     meta = resumable.parse_metadata(upload_metadata)
     filename = meta.get("filename", "")
     size, sha = resumable.check_declared(settings, upload_length, meta.get("sha256"), filename)
@@ -101,17 +102,19 @@ def tus_offset(area: str, upload_id: str, session: SessionDep, principal: Princi
               openapi_extra={"requestBody": {"content": {"application/offset+octet-stream": {}}, "required": True}})
 async def tus_append(
     area: str, upload_id: str, request: Request, credentials: CredentialsDep, settings: SettingsDep,
-    upload_offset: Annotated[int, Header()],
+    upload_offset: Annotated[int | None, Header(ge=0)] = None,
     tus_resumable: Annotated[str | None, Header()] = None,
     content_type: Annotated[str | None, Header()] = None,
     content_length: Annotated[int | None, Header()] = None,
 ) -> Response:
     """Append one part at Upload-Offset. An interrupted part is dropped: send it again from the offset HEAD
     gives. The last part hands the file to a worker, which verifies it and makes it a log."""
+    up = await run_in_threadpool(_read_session, credentials, settings, area, upload_id)  # the key first
     _tus_version(tus_resumable)
     if (content_type or "").split(";")[0].strip() != "application/offset+octet-stream":
         raise ApiError(415, "content_type", "a tus PATCH body must be Content-Type: application/offset+octet-stream")
-    up = await run_in_threadpool(_read_session, credentials, settings, area, upload_id)
+    if upload_offset is None:
+        raise ApiError(400, "invalid_offset", "a tus PATCH must say where its part starts (Upload-Offset)")
     offset = await resumable.append_part(settings, up, upload_offset, request.stream(), content_length)
     return Response(status_code=204, headers={**TUS_HEADERS, "Upload-Offset": str(offset)})
 

@@ -74,6 +74,7 @@ def create_session(settings: Settings, area_id: str, area_topics: dict[str, str]
     """A new session, or the one that already stands for this file: completed at once where the area
     holds the file, the unfinished one where an upload of it is under way."""
     merged = {**area_topics, **{k: v for k, v in topics.items() if v}}
+    multipart = _multipart(settings) if protocol == "s3_multipart" else None  # refused before anything is stored
     now = utcnow()
     with session_scope() as s:
         existing = repo.log_by_sha(s, area_id, sha)
@@ -99,8 +100,8 @@ def create_session(settings: Settings, area_id: str, area_topics: dict[str, str]
             row.part_count = -(-size // row.part_bytes)
         s.add(row)
         s.flush()
-        if protocol == "s3_multipart":
-            row.s3_upload_id = _multipart(settings).create(artifact_keys.upload_object(row.id))
+        if multipart is not None:
+            row.s3_upload_id = multipart.create(artifact_keys.upload_object(row.id))
         s.flush()
         s.expunge(row)
         return row

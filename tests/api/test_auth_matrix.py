@@ -11,6 +11,7 @@ contract: an endpoint missing from it fails the test, so a new route cannot ship
 
 from __future__ import annotations
 
+import base64
 import itertools
 import json
 
@@ -39,6 +40,15 @@ POLICY: dict[tuple[str, str], tuple[tuple[str, ...], int]] = {
     ("POST", "/v1/areas/{area}/logs"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/logs"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/logs/{log_id}"): (STAFF, 403),
+    ("OPTIONS", "/v1/areas/{area}/uploads"): (ALL, 204),
+    ("POST", "/v1/areas/{area}/uploads"): (STAFF, 403),
+    ("HEAD", "/v1/areas/{area}/uploads/{upload_id}"): (STAFF, 403),
+    ("PATCH", "/v1/areas/{area}/uploads/{upload_id}"): (STAFF, 403),
+    ("DELETE", "/v1/areas/{area}/uploads/{upload_id}"): (STAFF, 403),
+    ("GET", "/v1/areas/{area}/uploads/{upload_id}"): (STAFF, 403),
+    ("POST", "/v1/areas/{area}/uploads/direct"): (STAFF, 403),
+    ("GET", "/v1/areas/{area}/uploads/{upload_id}/parts"): (STAFF, 403),
+    ("POST", "/v1/areas/{area}/uploads/{upload_id}/complete"): (STAFF, 403),
     ("GET", "/v1/bundles/{bundle_id}/archive"): (ALL, 403),
     ("GET", "/v1/bundles/{bundle_id}/report"): (ALL, 403),
     ("GET", "/v1/areas/{area}/bundles"): (ALL, 403),
@@ -55,7 +65,8 @@ POLICY: dict[tuple[str, str], tuple[tuple[str, ...], int]] = {
     ("POST", "/v1/jobs/{job_id}/cancel"): (STAFF, 404),
     ("POST", "/v1/jobs/{job_id}/retry"): (STAFF, 404),
 }
-PUBLIC = {("GET", "/healthz"), ("GET", "/readyz")}
+# tus discovery (the protocol's version and extensions) is the same for every area and needs no key.
+PUBLIC = {("GET", "/healthz"), ("GET", "/readyz"), ("OPTIONS", "/v1/areas/{area}/uploads")}
 # Routes that name no area or object: scope does not apply.
 UNSCOPED = {("GET", "/metrics"), ("POST", "/v1/areas"), ("GET", "/v1/areas"), ("GET", "/v1/signing-keys"),
             ("GET", "/v1/signing-keys/rotations")} | PUBLIC
@@ -90,8 +101,13 @@ def world(app_client, keys, tmp_path_factory):
     bundle = app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=auth(admin))
     assert bundle.status_code == 200
     sha = app_client.get("/v1/areas/matrix/bundles", headers=auth(admin)).json()[0]["sha256"]
+    upload = app_client.post("/v1/areas/matrix/uploads", headers={**auth(admin), "Tus-Resumable": "1.0.0",
+                                                                  "Upload-Length": "100",
+                                                                  "Upload-Metadata": "sha256 " + base64.b64encode(
+                                                                      b"b" * 64).decode()})
+    assert upload.status_code == 201, upload.text
     values = {"area": "matrix", "version": "1", "log_id": logs[0], "bundle_id": job["bundle_id"], "sha256": sha,
-              "job_id": job["id"]}
+              "job_id": job["id"], "upload_id": upload.headers["Location"].rsplit("/", 1)[1]}
     log_bytes = straight_line_log(d / "extra.mcap", n_tracks=2, seconds=6.0, road_test_id="rt-matrix-x").read_bytes()
     return made, values, log_bytes
 
@@ -102,6 +118,8 @@ def _body(method: str, path: str, log_bytes: bytes) -> dict:
                          "origin_lon": -118.3}}
     if path.endswith("/map"):
         return {"content": json.dumps(SIMPLE_MAP)}
+    if path.endswith("/uploads/direct"):
+        return {"json": {"size_bytes": 100, "sha256": "c" * 64}}
     if path.endswith("/logs") and method == "POST":
         return {"content": log_bytes}
     if path.endswith("/jobs") and method == "POST":

@@ -11,6 +11,8 @@ from api.app import app
 from tests.api.conftest import auth
 
 EXAMPLES_PER_OPERATION = 12
+# A tus PATCH body is raw bytes, as an octet-stream one is.
+schemathesis.serializer.alias("application/offset+octet-stream", "application/octet-stream")
 # The environment (an embedded home per test run) is set by tests/conftest.py before this import.
 schema = schemathesis.openapi.from_asgi("/openapi.json", app)
 
