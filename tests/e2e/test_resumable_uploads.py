@@ -8,6 +8,8 @@ from __future__ import annotations
 import base64
 import hashlib
 import os
+import subprocess
+import sys
 import time
 
 import httpx
@@ -149,4 +151,66 @@ def test_direct_to_bucket_parts_resume_and_are_verified_by_a_worker(service, tmp
     assert ResumableUploader(c, part_bytes=4 * 1024 * 1024).tus("up", path, sha).log_id == out.log_id
     assert ResumableUploader(c).direct("up", path, sha).log_id == out.log_id
     time.sleep(0)
+    assert len(c.get("/v1/areas/up/logs")) == 1
+
+
+
+class _Broken(httpx.SyncByteStream):
+    """A request body whose link drops after its first 64 KiB."""
+
+    def __init__(self, stream: httpx.SyncByteStream) -> None:
+        self.stream = stream
+
+    def __iter__(self):
+        for chunk in self.stream:
+            yield chunk[: 64 * 1024]
+            raise httpx.WriteError("link dropped")
+
+
+class _DroppingTransport(httpx.HTTPTransport):
+    """The link drops in the middle of chosen PATCH bodies, as a vehicle's cellular link does."""
+
+    def __init__(self, drop_patches: set[int]) -> None:
+        super().__init__()
+        self.drop, self.patches = drop_patches, 0
+
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        if request.method == "PATCH":
+            self.patches += 1
+            if self.patches in self.drop:
+                request.stream = _Broken(request.stream)
+        return super().handle_request(request)
+
+
+def test_dropped_links_are_retried_with_backoff_and_each_costs_at_most_one_part(service, tmp_path):
+    c = _client(service)
+    path = tmp_path / "long.bin"
+    path.write_bytes(os.urandom(6 * 256 * 1024 + 1234))  # 7 parts of 256 KiB (the last one short)
+    sha = file_sha256(path)
+    transport = _DroppingTransport({2, 4, 5})  # three interruptions, two of them back to back
+    c.http = httpx.Client(base_url=service.url, headers=c.http.headers, transport=transport, timeout=30)
+    notes: list[str] = []
+    out = ResumableUploader(c, part_bytes=256 * 1024, max_wait_s=0.5, on_retry=notes.append).tus("up", path, sha)
+    assert out.retries == 3 and len(notes) == 3 and all("retrying" in n for n in notes)
+    assert transport.patches == 7 + 3  # each interruption re-sent one part, no more
+    log = c.get(f"/v1/areas/up/logs/{out.log_id}")
+    assert log["sha256"] == sha and log["size_bytes"] == path.stat().st_size
+    assert len(c.get("/v1/areas/up/logs")) == 1
+
+
+def test_the_cli_resumes_an_upload_it_did_not_start_and_reports_it(service, tmp_path):
+    c = _client(service)
+    path = straight_line_log(tmp_path / "drive.mcap", seconds=120.0)
+    data, sha = path.read_bytes(), file_sha256(path)
+    created = c._check(c.http.post("/v1/areas/up/uploads", headers={
+        **TUS, "Upload-Length": str(len(data)), "Upload-Metadata": _metadata(filename="drive.mcap", sha256=sha)}),
+        ok=(201,))
+    c._check(c.http.patch(created.headers["Location"], content=data[:10_000], headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"}), ok=(204,))
+    env = {**service.env, "FLEETCAST_URL": service.url, "FLEETCAST_API_KEY": service.key, "COLUMNS": "200"}
+    done = subprocess.run([sys.executable, "-m", "api.cli.main", "upload", "up", str(path), "--via", "auto",
+                           "--part-mib", "1"], env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "via tus, resumed at 10000 bytes, 1 part(s) sent" in done.stdout, done.stdout
+    assert "drive.mcap: valid" in done.stdout
     assert len(c.get("/v1/areas/up/logs")) == 1
