@@ -208,9 +208,16 @@ def test_the_cli_resumes_an_upload_it_did_not_start_and_reports_it(service, tmp_
     c._check(c.http.patch(created.headers["Location"], content=data[:10_000], headers={
         **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"}), ok=(204,))
     env = {**service.env, "FLEETCAST_URL": service.url, "FLEETCAST_API_KEY": service.key, "COLUMNS": "200"}
-    done = subprocess.run([sys.executable, "-m", "api.cli.main", "upload", "up", str(path), "--via", "auto",
-                           "--part-mib", "1"], env=env, capture_output=True, text=True, timeout=300)
+    cli = [sys.executable, "-m", "api.cli.main", "upload", "up"]
+    done = subprocess.run([*cli, str(path), "--via", "tus", "--part-mib", "1"], env=env, capture_output=True,
+                          text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "via tus, resumed at 10000 bytes, 1 part(s) sent" in done.stdout, done.stdout
     assert "drive.mcap: valid" in done.stdout
-    assert len(c.get("/v1/areas/up/logs")) == 1
+    # By default the CLI goes straight to the bucket where the service stores on S3, else through the API.
+    other = straight_line_log(tmp_path / "other.mcap", seconds=20.0, road_test_id="rt-other")
+    auto = subprocess.run([*cli, str(other)], env=env, capture_output=True, text=True, timeout=300)
+    assert auto.returncode == 0, auto.stdout + auto.stderr
+    expected = "s3_multipart" if service.env.get("FLEETCAST_STORAGE_BACKEND") == "s3" else "tus"
+    assert f"via {expected}, 1 part(s) sent" in auto.stdout, auto.stdout
+    assert len(c.get("/v1/areas/up/logs")) == 2
