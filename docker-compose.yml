@@ -23,6 +23,8 @@ x-fleetcast-env: &fleetcast-env
   FLEETCAST_RESULT_BACKEND: redis://redis:6379/1
   FLEETCAST_STORAGE_BACKEND: s3
   FLEETCAST_S3_ENDPOINT_URL: http://minio:9000
+  # Where clients reach the bucket: presigned part URLs of direct uploads name it (docs/api.md).
+  FLEETCAST_S3_PUBLIC_ENDPOINT_URL: ${FLEETCAST_S3_PUBLIC_ENDPOINT_URL:-http://localhost:9000}
   FLEETCAST_S3_BUCKET: ${FLEETCAST_S3_BUCKET:-fleetcast}
   FLEETCAST_S3_REGION: ${FLEETCAST_S3_REGION:-us-east-1}
   FLEETCAST_S3_ACCESS_KEY_ID: ${MINIO_ROOT_USER:-fleetcast}

@@ -136,8 +136,8 @@ def production(tmp: Path, api_processes: int = 1, settings: dict[str, str] | Non
         "FLEETCAST_DATABASE_URL": f"postgresql+psycopg2://postgres@127.0.0.1:5432/{db}",
         "FLEETCAST_BROKER_URL": f"{REDIS_URL}/{REDIS_DB}",
         "FLEETCAST_RESULT_BACKEND": f"{REDIS_URL}/{REDIS_DB}",
-        "FLEETCAST_STORAGE_BACKEND": "local",
     })
+    env.setdefault("FLEETCAST_STORAGE_BACKEND", "local")  # bench/ingest.py points it at an S3 server
     procs: list[subprocess.Popen] = []
     try:
         subprocess.run([*CLI, "migrate"], env=env, cwd=ROOT, check=True, capture_output=True)

@@ -12,7 +12,7 @@ import base64
 import hashlib
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
@@ -33,7 +33,7 @@ class UploadOutcome:
     resumed_from: int  # bytes the service already held when this run began
     parts_sent: int  # parts (PATCH bodies or S3 parts) this run sent, the re-sent ones included
     retries: int = 0
-    errors: list[str] = field(default_factory=list)
+    sent_s: float = 0.0  # seconds until the service held every byte, before the worker's verification
 
 
 def _transient(e: BaseException) -> bool:
@@ -84,6 +84,7 @@ class ResumableUploader:
             return self.c._check(self.c.http.post(f"/v1/areas/{area}/uploads", headers={
                 **TUS, "Upload-Length": str(size), "Upload-Metadata": header}), ok=(201,))
 
+        t0 = time.perf_counter()
         created = self._retry(create)
         location = created.headers["Location"]
         offset = start = int(created.headers.get("Upload-Offset", "0"))
@@ -93,8 +94,9 @@ class ResumableUploader:
             parts += 1
         if on_progress:
             on_progress(size)
+        sent = time.perf_counter() - t0
         up = self.wait_verified(location)
-        return UploadOutcome(up["log_id"], up["id"], "tus", start, parts, self.retries)
+        return UploadOutcome(up["log_id"], up["id"], "tus", start, parts, self.retries, sent)
 
     def _patch(self, location: str, path: Path, offset: int, size: int,
                on_progress: Callable[[int], None] | None) -> int:
@@ -129,6 +131,7 @@ class ResumableUploader:
         size = path.stat().st_size
         body = {"size_bytes": size, "sha256": sha, "filename": path.name,
                 **{f"{k}_topic": v for k, v in topics.items() if v}}
+        t0 = time.perf_counter()
         up = self._retry(lambda: self.c.post(f"/v1/areas/{area}/uploads/direct", body))
         location = f"/v1/areas/{area}/uploads/{up['id']}"
         if up["state"] != "open":
@@ -152,8 +155,9 @@ class ResumableUploader:
                     if on_progress:
                         on_progress(done)
         self._retry(lambda: self.c.post(f"{location}/complete"))
+        sent = time.perf_counter() - t0
         up = self.wait_verified(location)
-        return UploadOutcome(up["log_id"], up["id"], "s3_multipart", start, parts, self.retries)
+        return UploadOutcome(up["log_id"], up["id"], "s3_multipart", start, parts, self.retries, sent)
 
     def _put_part(self, bucket: httpx.Client, url: str, path: Path, offset: int, length: int) -> None:
         with open(path, "rb") as fh:
