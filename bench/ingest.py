@@ -56,28 +56,33 @@ def make_file(path: Path, nbytes: int, seed: int) -> Path:
 
 
 class _Broken(httpx.SyncByteStream):
-    def __init__(self, stream: httpx.SyncByteStream) -> None:
-        self.stream = stream
+    """A request body whose link drops after `after` bytes (at a chunk's end)."""
+
+    def __init__(self, stream: httpx.SyncByteStream, after: int) -> None:
+        self.stream, self.after = stream, after
 
     def __iter__(self):
         sent = 0
         for chunk in self.stream:
-            yield chunk
+            yield chunk[: max(1, self.after - sent)]
             sent += len(chunk)
-            if sent >= 8 * 1024 * 1024:  # half of a 16 MiB part
-                raise httpx.WriteError("link dropped (bench)")
+            if sent >= self.after:
+                raise httpx.WriteError("link dropped")
 
 
 class Dropping(httpx.HTTPTransport):
-    def __init__(self, drop: set[int]) -> None:
+    """The link drops in the middle of chosen PATCH bodies (1-based), as a vehicle's cellular link does.
+    tests/e2e/test_resumable_uploads.py uses it too."""
+
+    def __init__(self, drop: set[int], after: int = 8 * 1024 * 1024) -> None:
         super().__init__()
-        self.drop, self.patches = drop, 0
+        self.drop, self.after, self.patches = drop, after, 0
 
     def handle_request(self, request: httpx.Request) -> httpx.Response:
         if request.method == "PATCH":
             self.patches += 1
             if self.patches in self.drop:
-                request.stream = _Broken(request.stream)
+                request.stream = _Broken(request.stream, self.after)
         return super().handle_request(request)
 
 
@@ -171,11 +176,12 @@ def direct(args: argparse.Namespace, tmp: Path) -> dict:
     files = [make_file(tmp / f"f{i}.bin", args.mib * 1024 * 1024, 10 + i) for i in range(args.files)]
     shas = [file_sha256(f) for f in files]
     total = sum(f.stat().st_size for f in files)
-    out: dict = {"files": args.files, "mib_each": args.mib}
+    out: dict = {"files": args.files, "mib_each": args.mib, "direct_part_mib": args.direct_part_mib}
     with moto_server(tmp) as (s3_url, _), load_service.start("production", tmp, settings={
             "FLEETCAST_STORAGE_BACKEND": "s3", "FLEETCAST_S3_ENDPOINT_URL": s3_url,
             "FLEETCAST_S3_BUCKET": "fleetcast-bench", "FLEETCAST_S3_ACCESS_KEY_ID": "bench",
-            "FLEETCAST_S3_SECRET_ACCESS_KEY": "bench"}) as svc:
+            "FLEETCAST_S3_SECRET_ACCESS_KEY": "bench",
+            "FLEETCAST_DIRECT_PART_BYTES": str(args.direct_part_mib * 1024 * 1024)}) as svc:
         c = FleetcastClient(svc.url, svc.key, timeout_s=300)
         out["backend"] = svc.description.replace("local storage directory", "moto's S3 server")
         for area in ("through_api", "direct"):
@@ -211,6 +217,7 @@ def main() -> None:
     parser.add_argument("--backend", choices=("embedded", "production"), default="embedded")
     parser.add_argument("--files", type=int, default=4)
     parser.add_argument("--mib", type=int, default=256)
+    parser.add_argument("--direct-part-mib", type=int, default=16, help="FLEETCAST_DIRECT_PART_BYTES, in MiB")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     print(f"machine: {describe()}", flush=True)

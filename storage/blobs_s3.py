@@ -13,6 +13,8 @@ from typing import BinaryIO
 from storage.blob_store import StorageError, check_key
 from storage.temp_files import owned_tempfile, remove_orphans
 
+COPY_OBJECT_MAX_BYTES = 5 * 1024**3
+
 
 class S3BlobStore:
     def __init__(self, client, bucket: str, spool_dir: Path) -> None:  # noqa: ANN001 - boto3 client
@@ -72,12 +74,19 @@ class S3BlobStore:
             out.write(data)
 
     def copy(self, source: str, key: str) -> None:
-        """Inside the bucket (the managed copy: multipart past 5 GB); no byte comes through this host."""
+        """Inside the bucket: no byte comes through this host. One CopyObject up to S3's 5 GiB limit (the
+        managed copy would split even a small object into 8 MiB part copies); multipart copy above it."""
         from boto3.exceptions import S3UploadFailedError
+        from boto3.s3.transfer import TransferConfig
         from botocore.exceptions import BotoCoreError, ClientError
 
+        src = {"Bucket": self.bucket, "Key": check_key(source)}
         try:
-            self.client.copy({"Bucket": self.bucket, "Key": check_key(source)}, self.bucket, check_key(key))
+            if self.size(source) <= COPY_OBJECT_MAX_BYTES:
+                self.client.copy_object(CopySource=src, Bucket=self.bucket, Key=check_key(key))
+            else:
+                self.client.copy(src, self.bucket, check_key(key),
+                                 Config=TransferConfig(multipart_chunksize=512 * 1024**2))
         except (ClientError, BotoCoreError, S3UploadFailedError) as e:
             raise self._fail("copy", key, e) from e
 

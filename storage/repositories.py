@@ -14,6 +14,7 @@ from storage.models import (
     Bundle,
     BundleChannelEvent,
     DriveLogRecord,
+    FeatureShard,
     Job,
     JobStage,
     JobStagePart,
@@ -102,6 +103,22 @@ def claim_log_validation(session: Session, log_id: str) -> bool:
         .values(status="validating")
     )
     return res.rowcount == 1
+
+
+def jobs_using_log(session: Session, log_id: str) -> list[Job]:
+    """Queued or running jobs (of any area: a base job reads other areas' logs) that train or evaluate on it."""
+    active = session.scalars(select(Job).where(Job.state.in_(("queued", "running"))))
+    return [j for j in active if log_id in (j.spec.get("train_log_ids") or []) + (j.spec.get("eval_log_ids") or [])]
+
+
+def count_logs_with_sha(session: Session, sha256: str) -> int:
+    """Logs of any area with this content: their feature tables are shared (keyed by content)."""
+    return int(session.scalar(select(func.count()).select_from(DriveLogRecord)
+                              .where(DriveLogRecord.sha256 == sha256)) or 0)
+
+
+def feature_shards_of(session: Session, log_sha256: str) -> list[FeatureShard]:
+    return list(session.scalars(select(FeatureShard).where(FeatureShard.log_sha256 == log_sha256)))
 
 
 # Resumable uploads

@@ -67,3 +67,10 @@ def upload(session: Session, scope: AreaScope, area_id: str, upload_id: str) -> 
     q = (select(UploadSession).join(Area, UploadSession.area_id == Area.id)
          .where(UploadSession.id == upload_id, UploadSession.area_id == area_id, scope.clause()))
     return session.scalar(q)
+
+
+def deleted_of(session: Session, log_ids: Sequence[str]) -> set[str]:
+    """Which of a visible bundle's logs no longer exist. In scope by construction: the ids come from the
+    bundle's own report, which the caller may read, and only their absence is told."""
+    present = set(session.scalars(select(DriveLogRecord.id).where(DriveLogRecord.id.in_(list(log_ids)))))
+    return set(log_ids) - present

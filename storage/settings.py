@@ -53,7 +53,7 @@ class Settings(BaseSettings):
     # of direct S3 uploads, and how many unfinished ones an area may have at once (each holds storage).
     upload_session_ttl_s: float = Field(24 * 3600.0, gt=0)
     upload_part_max_bytes: int = Field(64 * 1024**2, ge=1024)
-    direct_part_bytes: int = Field(64 * 1024**2, ge=5 * 1024**2)
+    direct_part_bytes: int = Field(16 * 1024**2, ge=5 * 1024**2)
     max_open_uploads_per_area: int = Field(64, ge=1)
     # A presigned part URL's lifetime; a client asks again for the parts it has not sent yet.
     presigned_url_lifetime_s: int = Field(3600, ge=60, le=7 * 24 * 3600)

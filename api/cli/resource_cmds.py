@@ -261,6 +261,20 @@ def logs_show(area: str = typer.Argument(...), log_id: str = typer.Argument(...)
         console.print(f"  {k}: {v}")
 
 
+@logs_app.command("delete")
+def logs_delete(area: str = typer.Argument(...), log_ids: list[str] = typer.Argument(...),
+                yes: bool = typer.Option(False, "--yes", help="Do not ask for confirmation"),
+                url: str | None = URL, key: str | None = KEY) -> None:
+    """Delete logs with their blobs and feature tables. Bundles built from them stay, and their reports
+    mark the logs deleted. Refused while a queued or running job reads a log."""
+    c = client(url, key)
+    if not yes:
+        typer.confirm(f"Delete {len(log_ids)} log(s) of {area} and what was derived from them?", abort=True)
+    for log_id in log_ids:
+        c._check(c.http.delete(f"/v1/areas/{area}/logs/{log_id}"), ok=(204,))
+        console.print(f"deleted log {log_id}")
+
+
 # Jobs
 
 @jobs_app.command("start")

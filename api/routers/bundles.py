@@ -221,4 +221,15 @@ def bundle_report(bundle_id: str, session: SessionDep, principal: PrincipalDep) 
     """The bundle's metric report (ADE/FDE per model and horizon, the split, tuning, config)."""
     bundle, _ = _visible_bundle(session, principal, bundle_id)
     report = json.loads(get_blob_store().get_bytes(bundle.report_key))
+    _mark_deleted_logs(session, report)
     return Response(json.dumps(report, indent=2), media_type="application/json")
+
+
+def _mark_deleted_logs(session, report: dict) -> None:  # noqa: ANN001 - a Session
+    """The stored report is immutable; what is read back says which of its logs were deleted since."""
+    split = report.get("split") or {}
+    entries = [e for k in ("train_logs", "eval_logs") for e in split.get(k) or [] if isinstance(e, dict)]
+    gone = scoped.deleted_of(session, [e["id"] for e in entries if "id" in e]) if entries else set()
+    for e in entries:
+        e["deleted"] = e.get("id") in gone
+    split["deleted_logs"] = sorted(gone)

@@ -27,6 +27,7 @@ from storage import scoped
 from storage.db import session_scope
 from storage.models import DriveLogRecord
 from storage.settings import Settings
+from workers import log_deletion
 from workers.ingest import store_spooled_log
 from workers.pipeline import enqueue_log_validation
 
@@ -103,3 +104,19 @@ def get_log(area: str, log_id: str, session: SessionDep, principal: PrincipalDep
     if row is None:
         raise not_found("log", log_id)
     return row
+
+
+@router.delete("/{log_id}", status_code=204, responses={409: {"description": "A queued or running job reads it"}})
+def delete_log(area: str, log_id: str, session: SessionDep, principal: PrincipalDep) -> Response:
+    """Delete the log, its blob and its feature tables (unless another log has the same content). Bundles
+    already built keep its id and sha256 in their manifest; their report marks it deleted."""
+    principal.require("admin", "uploader")
+    row_area = visible_area(session, principal, area)
+    if scoped.logs(session, principal.scope, row_area.id, [log_id]).get(log_id) is None:
+        raise not_found("log", log_id)
+    session.rollback()  # the deletion runs in its own transaction
+    try:
+        log_deletion.delete_log(log_id)
+    except log_deletion.LogInUse as e:
+        raise ApiError(409, "log_in_use", e.message, **e.where) from e
+    return Response(status_code=204)

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 UNSCOPED_GETTERS = {"area_by_name", "area_by_id", "list_areas", "job_by_id", "bundle_by_id", "log_by_id",
                     "logs_by_ids"}
 AREA_OWNED = {"Area", "Job", "JobStage", "JobStagePart", "Bundle", "BundleChannelEvent", "DriveLogRecord",
-              "MapVersion"}
+              "MapVersion", "UploadSession"}
 
 
 def unscoped_reads(source: str) -> list[str]:

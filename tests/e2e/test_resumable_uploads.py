@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import httpx
 import pytest
@@ -18,6 +19,9 @@ import pytest
 from api.cli.client import ClientError, FleetcastClient
 from api.cli.resumable_client import TUS, ResumableUploader, file_sha256
 from tests.support import straight_line_log, wait_for
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))  # the bench's flaky link, shared
+from ingest import Dropping  # noqa: E402
 
 GEOFENCE = [[-118.365, 34.135], [-118.355, 34.135], [-118.355, 34.145], [-118.365, 34.145]]
 
@@ -155,39 +159,12 @@ def test_direct_to_bucket_parts_resume_and_are_verified_by_a_worker(service, tmp
 
 
 
-class _Broken(httpx.SyncByteStream):
-    """A request body whose link drops after its first 64 KiB."""
-
-    def __init__(self, stream: httpx.SyncByteStream) -> None:
-        self.stream = stream
-
-    def __iter__(self):
-        for chunk in self.stream:
-            yield chunk[: 64 * 1024]
-            raise httpx.WriteError("link dropped")
-
-
-class _DroppingTransport(httpx.HTTPTransport):
-    """The link drops in the middle of chosen PATCH bodies, as a vehicle's cellular link does."""
-
-    def __init__(self, drop_patches: set[int]) -> None:
-        super().__init__()
-        self.drop, self.patches = drop_patches, 0
-
-    def handle_request(self, request: httpx.Request) -> httpx.Response:
-        if request.method == "PATCH":
-            self.patches += 1
-            if self.patches in self.drop:
-                request.stream = _Broken(request.stream)
-        return super().handle_request(request)
-
-
 def test_dropped_links_are_retried_with_backoff_and_each_costs_at_most_one_part(service, tmp_path):
     c = _client(service)
     path = tmp_path / "long.bin"
     path.write_bytes(os.urandom(6 * 256 * 1024 + 1234))  # 7 parts of 256 KiB (the last one short)
     sha = file_sha256(path)
-    transport = _DroppingTransport({2, 4, 5})  # three interruptions, two of them back to back
+    transport = Dropping({2, 4, 5}, after=64 * 1024)  # three interruptions, two of them back to back
     c.http = httpx.Client(base_url=service.url, headers=c.http.headers, transport=transport, timeout=30)
     notes: list[str] = []
     out = ResumableUploader(c, part_bytes=256 * 1024, max_wait_s=0.5, on_retry=notes.append).tus("up", path, sha)
