@@ -14,6 +14,8 @@ from __future__ import annotations
 import base64
 import itertools
 import json
+import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -40,6 +42,7 @@ POLICY: dict[tuple[str, str], tuple[tuple[str, ...], int]] = {
     ("POST", "/v1/areas/{area}/logs"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/logs"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/logs/{log_id}"): (STAFF, 403),
+    ("DELETE", "/v1/areas/{area}/logs/{log_id}"): (STAFF, 403),
     ("OPTIONS", "/v1/areas/{area}/uploads"): (ALL, 204),
     ("POST", "/v1/areas/{area}/uploads"): (STAFF, 403),
     ("HEAD", "/v1/areas/{area}/uploads/{upload_id}"): (STAFF, 403),
@@ -132,6 +135,13 @@ def _body(method: str, path: str, log_bytes: bytes) -> dict:
     return {}
 
 
+def _fresh_log(app_client, admin: str) -> str:  # noqa: ANN001 - a TestClient
+    """A log of its own for each deletion, so that every role deletes something that exists."""
+    path = straight_line_log(Path(tempfile.mkdtemp()) / "d.mcap", n_tracks=1, seconds=3.0,
+                             road_test_id=f"rt-delete-{next(_names)}")
+    return app_client.post("/v1/areas/matrix/logs", headers=auth(admin), content=path.read_bytes()).json()["id"]
+
+
 def test_every_endpoint_has_a_policy(app_client):
     ops = {(m.upper(), p) for p, item in app_client.app.openapi()["paths"].items() for m in item}
     assert ops == set(POLICY), {"without a policy": ops - set(POLICY), "gone": set(POLICY) - ops}
@@ -149,6 +159,8 @@ def test_role_and_scope(app_client, world, method, path):
         for scope in ("in", "out"):
             if role == "admin" and scope == "out":
                 continue  # an admin key sees every area
+            if (method, path) == ("DELETE", "/v1/areas/{area}/logs/{log_id}"):
+                url = path.format(**{**values, "log_id": _fresh_log(app_client, keys["admin_in"])})
             r = app_client.request(method, url, headers=auth(keys[f"{role}_{scope}"]),
                                    **_body(method, path, log_bytes))
             got = (role, scope, method, url, r.status_code, r.text[:200])
