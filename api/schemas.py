@@ -30,6 +30,9 @@ class AreaBase(BaseModel):
     job_budget_hours: float | None = Field(
         None, gt=0, le=100_000, description="Cap on a job's compute estimate in worker-hours; null: the service's "
                                             "(FLEETCAST_JOB_BUDGET_HOURS)")
+    retention_days: int | None = Field(
+        None, ge=1, le=36_500, description="Logs older than this many days are deleted, with what was derived from "
+                                           "them; null: kept")
 
     @field_validator("geofence")
     @classmethod
@@ -45,10 +48,12 @@ class AreaCreate(AreaBase):
 
 
 class AreaUpdate(BaseModel):
-    """Only the fields sent change; `job_budget_hours: null` returns the area to the service's budget."""
+    """Only the fields sent change; `job_budget_hours: null` returns the area to the service's budget, and
+    `retention_days: null` keeps its logs for good."""
     model_config = ConfigDict(extra="forbid")
     description: str | None = Field(None, max_length=2000)
     job_budget_hours: float | None = Field(None, gt=0, le=100_000)
+    retention_days: int | None = Field(None, ge=1, le=36_500)
 
 
 class AreaPublic(AreaBase):

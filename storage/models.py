@@ -34,6 +34,8 @@ class Area(Base):
     topics: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     # This area's cap on a job's compute estimate; None: the service's (Settings.job_budget_hours).
     job_budget_hours: Mapped[float | None] = mapped_column(Float, default=None)
+    # Logs older than this many days are deleted by the reaper (workers/log_deletion.py); None: kept.
+    retention_days: Mapped[int | None] = mapped_column(Integer, default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 

@@ -105,6 +105,20 @@ def claim_log_validation(session: Session, log_id: str) -> bool:
     return res.rowcount == 1
 
 
+def logs_past_retention(session: Session, now: datetime, limit: int = 500) -> list[DriveLogRecord]:
+    """Logs older than their area's retention, oldest first, at most `limit` a pass."""
+    rows = session.execute(select(DriveLogRecord, Area.retention_days).join(Area, DriveLogRecord.area_id == Area.id)
+                           .where(Area.retention_days.is_not(None)).order_by(DriveLogRecord.created_at)).all()
+    out = []
+    for row, days in rows:
+        created = row.created_at if row.created_at.tzinfo else row.created_at.replace(tzinfo=now.tzinfo)
+        if (now - created).total_seconds() > days * 86400:
+            out.append(row)
+            if len(out) >= limit:
+                break
+    return out
+
+
 def jobs_using_log(session: Session, log_id: str) -> list[Job]:
     """Queued or running jobs (of any area: a base job reads other areas' logs) that train or evaluate on it."""
     active = session.scalars(select(Job).where(Job.state.in_(("queued", "running"))))

@@ -30,6 +30,7 @@ class Reaped:
     temp_files: int = 0
     uploads_expired: int = 0
     uploads_requeued: int = 0
+    logs_retired: int = 0
 
 
 def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
@@ -53,7 +54,25 @@ def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
                 jobs += 1
                 _restart_or_leave(s, job.id, reason, job.run < settings.stage_max_attempts, settings)
     expired, requeued = reap_uploads(settings, now)
-    return Reaped(stages, jobs, clean_temporaries(settings), expired, requeued)
+    return Reaped(stages, jobs, clean_temporaries(settings), expired, requeued, retire_logs(now))
+
+
+def retire_logs(now: datetime) -> int:
+    """Logs past their area's retention are deleted with what was derived from them; one that a running
+    job reads waits for the next pass."""
+    from workers.log_deletion import LogInUse, delete_log
+
+    with session_scope() as s:
+        due = [row.id for row in repo.logs_past_retention(s, now)]
+    retired = 0
+    for log_id in due:
+        try:
+            retired += delete_log(log_id) is not None
+        except LogInUse as e:
+            log.info("retention: %s", e)
+    if retired:
+        log.warning("retention: deleted %d log(s) past their area's retention", retired)
+    return retired
 
 
 def reap_uploads(settings: Settings, now: datetime) -> tuple[int, int]:

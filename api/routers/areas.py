@@ -23,7 +23,7 @@ def create_area(body: AreaCreate, session: SessionDep, principal: PrincipalDep) 
     check_topics(Topics(**body.topics.model_dump()))
     area = Area(name=body.name, description=body.description, geofence=[list(p) for p in body.geofence],
                 origin_lat=body.origin_lat, origin_lon=body.origin_lon, topics=body.topics.model_dump(),
-                job_budget_hours=body.job_budget_hours)
+                job_budget_hours=body.job_budget_hours, retention_days=body.retention_days)
     session.add(area)
     try:
         session.commit()
@@ -45,12 +45,14 @@ def get_area(area: str, session: SessionDep, principal: PrincipalDep) -> Area:
 
 @router.patch("/{area}", response_model=AreaPublic)
 def update_area(area: str, body: AreaUpdate, session: SessionDep, principal: PrincipalDep) -> Area:
-    """Change an area's description or its job budget (admin)."""
+    """Change an area's description, its job budget or its log retention (admin)."""
     principal.require("admin")
     row = visible_area(session, principal, area)
     if "description" in body.model_fields_set and body.description is not None:
         row.description = body.description
     if "job_budget_hours" in body.model_fields_set:
         row.job_budget_hours = body.job_budget_hours
+    if "retention_days" in body.model_fields_set:
+        row.retention_days = body.retention_days
     session.commit()
     return row
