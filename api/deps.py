@@ -10,7 +10,7 @@ from typing import Annotated
 from fastapi import Depends, Header, Request
 from sqlalchemy.orm import Session
 
-from api.auth_limits import LIMITER
+from api.auth_limits import auth_limiter
 from api.errors import ApiError, not_found
 from storage import scoped
 from storage.api_keys import authenticate
@@ -83,13 +83,14 @@ def authenticate_request(session: Session, settings: Settings, credentials: Cred
     if not credentials.token:
         raise ApiError(401, "unauthorized", "missing API key: send 'Authorization: Bearer <key>'")
     address = credentials.address
-    wait = LIMITER.retry_after(address, settings.auth_failures_per_minute)
+    limiter = auth_limiter(settings)
+    wait = limiter.retry_after(address, settings.auth_failures_per_minute)
     if wait is not None:
         raise ApiError(429, "too_many_failed_logins", f"too many invalid API keys from {address}; retry in {wait} s",
                        headers={"Retry-After": str(wait)})
     row = authenticate(session, credentials.token)
     if row is None:
-        LIMITER.failed(address)
+        limiter.failed(address)
         raise ApiError(401, "unauthorized", "invalid or revoked API key")
     return Principal(row.id, row.role, tuple(row.areas))
 

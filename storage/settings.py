@@ -44,6 +44,9 @@ class Settings(BaseSettings):
     # Invalid API keys one client address may send per minute before its keyed requests get 429
     # (api/auth_limits.py); 0 turns the limit off.
     auth_failures_per_minute: int = 20
+    # Where those failures are counted for every API process and host; empty: the broker's Redis when the
+    # broker is Redis, else each process counts its own (the embedded default).
+    limits_redis_url: str = ""
     # Addresses (or CIDRs, comma-separated) of the reverse proxies whose X-Forwarded-For is believed.
     # Empty: none is, and every caller is the address it connects from (docs/api.md, "Security").
     trusted_proxies: str = ""

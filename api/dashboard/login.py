@@ -13,7 +13,7 @@ from fastapi import APIRouter, Form, Request
 from fastapi.responses import RedirectResponse, Response
 
 import api.dashboard.session as tokens
-from api.auth_limits import LIMITER
+from api.auth_limits import auth_limiter
 from api.dashboard.auth import DASHBOARD_ROLES, PageError
 from api.dashboard.templating import page
 from api.deps import SessionDep, SettingsDep
@@ -56,13 +56,14 @@ def login(request: Request, session: SessionDep, settings: SettingsDep, key: Ann
           next: Annotated[str, Form(max_length=2000)] = HOME) -> Response:
     _same_origin(request)
     address = request.client.host if request.client else "unknown"
-    wait = LIMITER.retry_after(address, settings.auth_failures_per_minute)
+    limiter = auth_limiter(settings)  # the API's: a locked-out address is locked out of both
+    wait = limiter.retry_after(address, settings.auth_failures_per_minute)
     if wait is not None:
         raise PageError(429, "Too many failed logins", f"too many invalid API keys from {address}; retry in {wait} s",
                         headers={"Retry-After": str(wait)})
     row = authenticate(session, key.strip())
     if row is None:
-        LIMITER.failed(address)
+        limiter.failed(address)
         return page(request, "login.html", None, status=401, next=safe_next(next),
                     error="invalid or revoked API key")
     if row.role not in DASHBOARD_ROLES:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import itertools
 
-from api.auth_limits import LIMITER
+from api.auth_limits import auth_limiter
 from tests.api.conftest import auth
 from tests.dashboard.conftest import AREA, OTHER_AREA, browser_for, login
 
@@ -117,7 +117,7 @@ def test_failed_logins_count_against_the_api_limit_for_that_address(dash_app, wo
     for i in range(limit):
         r = login(client, f"fck_{i:012x}_wrong")
         assert r.status_code == 401 and "invalid or revoked API key" in r.text
-    assert LIMITER.retry_after(address, limit) is not None
+    assert auth_limiter(get_settings()).retry_after(address, limit) is not None
     r = login(client, world.keys["admin"])  # even the right key waits: the address is locked out
     assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1
     # One limiter: the same address is locked out of the bearer API too, and other addresses are not.
