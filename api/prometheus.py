@@ -6,6 +6,8 @@
   the database at scrape time, because the workers that change them run in other processes;
 - `fleetcast_job_outcomes_total{outcome}`: finished jobs, succeeded, failed or cancelled;
 - `fleetcast_stage_duration_seconds{stage}`: a histogram of the most recent finished stages;
+- `fleetcast_sweeper_removed{what}` (blobs, bytes, temp_files), `fleetcast_sweeper_blobs_seen` and
+  `fleetcast_sweeper_last_pass_timestamp_seconds`: the sweeper's last pass (workers/sweeper.py);
 - `fleetcast_queue_messages{queue}`: messages waiting in each Celery queue, from the broker, with
   `fleetcast_broker_up` 0 when the broker does not answer (the scrape still succeeds).
 """
@@ -87,7 +89,32 @@ class PipelineCollector:
             buckets = [(str(b), sum(1 for v in seconds if v <= b)) for b in STAGE_BUCKETS]
             durations.add_metric([name], buckets + [("+Inf", len(seconds))], sum(seconds))
         yield durations
+        yield from _sweeper_metrics()
         yield from _queue_metrics()
+
+
+def _sweeper_metrics() -> Iterator[Metric]:
+    """The sweeper's last pass (workers/sweeper.py), whichever process ran it."""
+    from storage.blobs import StorageError, get_blob_store
+    from workers.sweeper import last_report
+
+    try:
+        last = last_report(get_blob_store())
+    except (StorageError, ValueError, TypeError):  # unreadable: the other metrics still answer
+        last = None
+    if last is None:
+        return
+    removed = GaugeMetricFamily("fleetcast_sweeper_removed", "What the sweeper's last pass removed", labels=["what"])
+    removed.add_metric(["blobs"], last.blobs_removed)
+    removed.add_metric(["bytes"], last.bytes_removed)
+    removed.add_metric(["temp_files"], last.temp_files_removed)
+    yield removed
+    seen = GaugeMetricFamily("fleetcast_sweeper_blobs_seen", "Blobs the sweeper's last pass looked at")
+    seen.add_metric([], last.blobs_seen)
+    yield seen
+    when = GaugeMetricFamily("fleetcast_sweeper_last_pass_timestamp_seconds", "When the sweeper last ran (Unix time)")
+    when.add_metric([], last.started_at)
+    yield when
 
 
 def _queue_metrics() -> Iterator[Metric]:

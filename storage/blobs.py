@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import os
 import shutil
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -112,6 +113,17 @@ class LocalBlobStore:
             return []
         found = [p for p in base.rglob("*") if p.is_file() and self.tmp not in p.parents]
         return sorted(str(p.relative_to(self.root)) for p in found)
+
+    def list_aged(self, prefix: str) -> list[tuple[str, float]]:
+        """(key, seconds since it was last written) under `prefix`."""
+        now = time.time()
+        out = []
+        for key in self.list(prefix):
+            try:
+                out.append((key, now - self._path(key).stat().st_mtime))
+            except FileNotFoundError:
+                continue  # removed since it was listed
+        return out
 
     def ping(self) -> None:
         if not os.access(self.root, os.W_OK):

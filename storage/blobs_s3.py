@@ -136,6 +136,21 @@ class S3BlobStore:
             raise self._fail("list", prefix, e) from e
         return sorted(keys)
 
+    def list_aged(self, prefix: str) -> list[tuple[str, float]]:
+        """(key, seconds since it was last written) under `prefix`."""
+        from datetime import UTC, datetime
+
+        from botocore.exceptions import BotoCoreError, ClientError
+
+        now = datetime.now(UTC)
+        out: list[tuple[str, float]] = []
+        try:
+            for page in self.client.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=prefix):
+                out += [(o["Key"], (now - o["LastModified"]).total_seconds()) for o in page.get("Contents", [])]
+        except (ClientError, BotoCoreError) as e:
+            raise self._fail("list", prefix, e) from e
+        return out
+
     def clean_temporaries(self, older_than_s: float = 3600.0) -> int:
         """Remove the spool files of uploads and downloads whose process died."""
         return remove_orphans(self.spool_dir, ("s3w-", "s3r-"), older_than_s)

@@ -135,6 +135,27 @@ def feature_shards_of(session: Session, log_sha256: str) -> list[FeatureShard]:
     return list(session.scalars(select(FeatureShard).where(FeatureShard.log_sha256 == log_sha256)))
 
 
+def referenced_blob_keys(session: Session) -> set[str]:
+    """Every blob key a row names: logs, map sources and lane graphs, feature tables (the sweeper's view)."""
+    keys = set(session.scalars(select(DriveLogRecord.blob_key)))
+    keys |= set(session.scalars(select(FeatureShard.blob_key)))
+    for source, graph in session.execute(select(MapVersion.source_key, MapVersion.blob_key)):
+        keys |= {k for k in (source, graph) if k}
+    return keys
+
+
+def unfinished_upload_ids(session: Session) -> set[str]:
+    return set(session.scalars(select(UploadSession.id).where(UploadSession.state.in_(("open", "assembling")))))
+
+
+def blob_is_referenced(session: Session, key: str) -> bool:
+    """The same question for one key, asked again right before it is removed."""
+    for column in (DriveLogRecord.blob_key, FeatureShard.blob_key, MapVersion.source_key, MapVersion.blob_key):
+        if session.scalar(select(func.count()).where(column == key)):
+            return True
+    return False
+
+
 # Resumable uploads
 def upload_by_id(session: Session, upload_id: str) -> UploadSession | None:
     return session.get(UploadSession, upload_id)

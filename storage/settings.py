@@ -58,6 +58,10 @@ class Settings(BaseSettings):
     upload_part_max_bytes: int = Field(64 * 1024**2, ge=1024)
     direct_part_bytes: int = Field(16 * 1024**2, ge=5 * 1024**2)
     max_open_uploads_per_area: int = Field(64, ge=1)
+    # The sweeper (workers/sweeper.py): how often the reaper runs it, and how old a blob that no row names
+    # must be before it is removed (longer than any upload takes between writing a blob and its row).
+    sweeper_interval_s: float = Field(3600.0, gt=0)
+    sweeper_grace_s: float = Field(3600.0, ge=0)
     # A presigned part URL's lifetime; a client asks again for the parts it has not sent yet.
     presigned_url_lifetime_s: int = Field(3600, ge=60, le=7 * 24 * 3600)
     # A map is parsed in a child process of the worker under these caps (workers/map_parse.py): address

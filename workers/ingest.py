@@ -68,10 +68,9 @@ def store_spooled_log(area_id: str, spool: Path, sha: str, size: int, filename: 
     with session_scope() as s:
         existing = repo.log_by_sha(s, area_id, sha)
     if existing is None:
-        key = artifact_keys.log_blob(area_id, sha)
-        store = get_blob_store()
-        if not store.exists(key):
-            store.put_file(key, spool, consume=True)  # the spool file is ours to hand over
+        # Stored even when a blob is there already: one without a row was left by a process that died,
+        # and writing it again makes it young, so the sweeper leaves it to this upload (workers/sweeper.py).
+        get_blob_store().put_file(artifact_keys.log_blob(area_id, sha), spool, consume=True)
     return record_log(area_id, artifact_keys.log_blob(area_id, sha), sha, size, filename, topics, enqueue)
 
 
@@ -116,10 +115,7 @@ def _check(what: str, sha: str, size: int, got_sha: str, got_size: int) -> None:
 
 def _assemble_parts(store: BlobStore, upload_id: str, key: str, sha: str, size: int) -> None:
     parts = _part_chain(store, store.list(artifact_keys.upload_prefix(upload_id)), size)
-    if store.exists(key):  # the same content is already stored: only the declared hash is left to check
-        digest, total = _hash_chunks(_read_parts(store, parts))
-        _check("the assembled file", sha, size, digest, total)
-        return
+    # Written even where the content is stored already: see store_spooled_log.
     fd, name = owned_tempfile(upload_spool_dir(get_settings().home_dir), "asm-")
     spool = Path(name)
     try:
@@ -157,8 +153,7 @@ def _verify_object(store: BlobStore, upload_id: str, key: str, sha: str, size: i
     with store.open_read(staged) as fh:
         digest, total = _hash_chunks(iter(lambda: fh.read(READ_BYTES), b""))
     _check("the uploaded object", sha, size, digest, total)
-    if not store.exists(key):
-        store.copy(staged, key)  # inside the bucket: no byte passes through this worker again
+    store.copy(staged, key)  # inside the bucket: no byte passes through this worker again (even if stored)
 
 
 def _read_parts(store: BlobStore, parts: list[str]) -> Iterable[bytes]:

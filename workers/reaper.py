@@ -31,6 +31,7 @@ class Reaped:
     uploads_expired: int = 0
     uploads_requeued: int = 0
     logs_retired: int = 0
+    blobs_swept: int = 0
 
 
 def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
@@ -54,7 +55,15 @@ def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
                 jobs += 1
                 _restart_or_leave(s, job.id, reason, job.run < settings.stage_max_attempts, settings)
     expired, requeued = reap_uploads(settings, now)
-    return Reaped(stages, jobs, clean_temporaries(settings), expired, requeued, retire_logs(now))
+    retired = retire_logs(now)
+    temp = clean_temporaries(settings)
+    swept = 0
+    from storage.blobs import get_blob_store
+    from workers import sweeper
+
+    if sweeper.due(get_blob_store(), settings, now.timestamp()):
+        swept = sweeper.sweep(settings, temp, now.timestamp()).blobs_removed
+    return Reaped(stages, jobs, temp, expired, requeued, retired, swept)
 
 
 def retire_logs(now: datetime) -> int:

@@ -16,6 +16,7 @@ import_app = typer.Typer(help="Turn public datasets into logs and maps that foll
 app.command()(server.serve)
 app.command()(server.worker)
 app.command()(server.migrate)
+app.command()(server.sweep)
 app.add_typer(server.keys_app, name="keys")
 app.add_typer(resource_cmds.areas_app, name="areas")
 app.add_typer(resource_cmds.maps_app, name="maps")

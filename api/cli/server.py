@@ -174,6 +174,22 @@ def migrate() -> None:
     console.print("database is at the latest revision")
 
 
+def sweep(grace_s: float | None = typer.Option(None, "--grace-s", min=0.0,
+                                            help="Age a blob without a row must reach [default: "
+                                                 "FLEETCAST_SWEEPER_GRACE_S]")) -> None:
+    """Run the sweeper once, now: blobs that no row names and temporaries of dead processes go
+    (the reaper runs it every FLEETCAST_SWEEPER_INTERVAL_S)."""
+    from workers.reaper import clean_temporaries
+    from workers.sweeper import sweep as run_sweep
+
+    settings = get_settings()
+    if grace_s is not None:
+        settings = settings.model_copy(update={"sweeper_grace_s": grace_s})
+    r = run_sweep(settings, clean_temporaries(settings))
+    console.print(f"swept {r.blobs_seen} blob(s) in {r.seconds:.1f} s: removed {r.blobs_removed} "
+                  f"({r.bytes_removed:,} bytes) that no row names, and {r.temp_files_removed} temporary file(s)")
+
+
 @keys_app.command("create")
 def keys_create(
     role: str = typer.Option(..., help="admin, uploader or vehicle"),
