@@ -24,6 +24,7 @@ from typing import Any
 from fastjsonschema import JsonSchemaValueException
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
 from google.protobuf.message import DecodeError
+from google.protobuf.unknown_fields import UnknownFieldSet
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import McapError
 from mcap.records import Schema
@@ -189,9 +190,26 @@ class _ProtobufFactory(DecoderFactory):
                 msg = parse(data)  # type: ignore[misc]
             except DecodeError as exc:
                 raise ContractError(f"message is not a valid {expected}: {exc}") from exc
+            _check_wire_types(msg, expected)
             return convert(msg)
 
         return decode
+
+
+def _check_wire_types(msg: Any, expected: str) -> None:
+    """A known field sent with another wire type (a varint as bytes, say) is kept by the parser as an
+    unknown field, and the field reads as its default: refuse it rather than read a silent zero. Checked
+    on the message itself; its nested messages (obstacles) are not walked, which would cost a Python
+    loop per obstacle."""
+    unknown = UnknownFieldSet(msg)
+    if not len(unknown):
+        return
+    fields = msg.DESCRIPTOR.fields_by_number
+    for field in unknown:
+        if field.field_number in fields:
+            raise ContractError(f"message is not a valid {expected}: field {fields[field.field_number].name!r} "
+                                f"(number {field.field_number}) has wire type {field.wire_type}, not its type's",
+                                fields[field.field_number].name)
 
 
 def _check_obstacle_count(count: int, max_obstacles: int) -> None:

@@ -46,6 +46,41 @@ def _message(k: int, data: bytes) -> bytes:
     return _record(0x05, struct.pack("<HIQQ", 1, k, t, t) + data)
 
 
+def _pb_channel() -> bytes:
+    """A protobuf channel of PerceptionFrame, with the product's own FileDescriptorSet as its schema."""
+    from core.logs.schemas import descriptor_set_bytes
+
+    fds = descriptor_set_bytes()
+    schema = _record(0x03, struct.pack("<H", 1) + _string("fleetcast.log.PerceptionFrame") + _string("protobuf")
+                     + struct.pack("<I", len(fds)) + fds)
+    channel = _record(0x04, struct.pack("<HH", 1, 1) + _string(OBSTACLES) + _string("protobuf") + struct.pack("<I", 0))
+    return schema + channel
+
+
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        byte, n = n & 0x7F, n >> 7
+        out.append(byte | (0x80 if n else 0))
+        if not n:
+            return bytes(out)
+
+
+def _pb_log(*payloads: bytes) -> bytes:
+    return _mcap(_pb_channel() + b"".join(_message(k, p) for k, p in enumerate(payloads)))
+
+
+def _pb_tag(field: int, wire: int) -> bytes:
+    return _varint(field << 3 | wire)
+
+
+# Hostile protobuf payloads of a PerceptionFrame (core/logs/schemas/fleetcast_log.proto).
+PB_WRONG_WIRE_TYPE = _pb_tag(1, 2) + _varint(3) + b"abc"  # timestamp_ns (a varint) sent as bytes
+PB_OVERLONG_VARINT = _pb_tag(1, 0) + b"\xff" * 11 + b"\x01"  # a varint of 12 bytes; 10 is the most there is
+PB_PACKED_LIES = _pb_tag(5, 2) + _varint(1_000_000) + struct.pack("<2d", 1.0, 2.0)  # packed x: 16 of 1 MB
+PB_DEEP_GROUPS = _pb_tag(999, 3) * 200_000  # unknown field 999 opening 200,000 nested groups
+
+
 def _mcap(body: bytes) -> bytes:
     header = _record(0x01, _string("") + _string("fleetcast hostile corpus"))
     data = MAGIC + header + body
@@ -136,6 +171,42 @@ def element_bomb() -> bytes:
     return gzip.compress(b"<commonRoad>" + b"<a/>" * (10 * MiB) + b"</commonRoad>", 9)
 
 
+LAUGHS = b"""<?xml version="1.0"?>
+<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">
+<!ENTITY lol3 "&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;">
+<!ENTITY lol4 "&lol3;&lol3;&lol3;&lol3;&lol3;&lol3;&lol3;&lol3;&lol3;&lol3;">
+<!ENTITY lol5 "&lol4;&lol4;&lol4;&lol4;&lol4;&lol4;&lol4;&lol4;&lol4;&lol4;">
+<!ENTITY lol6 "&lol5;&lol5;&lol5;&lol5;&lol5;&lol5;&lol5;&lol5;&lol5;&lol5;">
+<!ENTITY lol7 "&lol6;&lol6;&lol6;&lol6;&lol6;&lol6;&lol6;&lol6;&lol6;&lol6;">
+<!ENTITY lol8 "&lol7;&lol7;&lol7;&lol7;&lol7;&lol7;&lol7;&lol7;&lol7;&lol7;">
+<!ENTITY lol9 "&lol8;&lol8;&lol8;&lol8;&lol8;&lol8;&lol8;&lol8;&lol8;&lol8;">]>
+"""
+
+
+def osm_entity_expansion() -> bytes:
+    """Billion laughs in a Lanelet2 file: a tag value that expands to 10^9 characters."""
+    return LAUGHS + b"<osm><node id='1' lat='0' lon='0'><tag k='name' v='&lol9;'/></node></osm>"
+
+
+def commonroad_external_entity() -> bytes:
+    """A CommonRoad file whose entity reads a local file (XXE)."""
+    return (b'<?xml version="1.0"?><!DOCTYPE commonRoad [<!ENTITY leak SYSTEM "file:///etc/passwd">]>'
+            b"<commonRoad><location><name>&leak;</name></location></commonRoad>")
+
+
+def osm_huge_attribute() -> bytes:
+    """One tag value of 64 MiB in a Lanelet2 file."""
+    return b"<osm><node id='1' lat='0' lon='0'><tag k='name' v='" + b"x" * (64 * MiB) + b"'/></node></osm>"
+
+
+def osm_missing_ways() -> bytes:
+    """Every lanelet's bounds are ways that are not in the file."""
+    rel = ("<relation id='{i}'><member type='way' ref='{l}' role='left'/><member type='way' ref='{r}' role='right'/>"
+           "<tag k='type' v='lanelet'/><tag k='subtype' v='road'/></relation>")
+    body = "".join(rel.format(i=100 + i, l=900 + 2 * i, r=901 + 2 * i) for i in range(3))
+    return f"<osm><node id='1' lat='0' lon='0'/>{body}</osm>".encode()
+
+
 def osm_node_flood(nodes: int = 2_100_000) -> bytes:
     """A Lanelet2 file of nothing but nodes, past the element limit: 2.1 million of them in 60 MB."""
     return b"<osm>" + b"<node id='1' lat='0' lon='0'/>" * nodes + b"</osm>"
@@ -166,6 +237,11 @@ def corpus() -> list[tuple[str, str, Callable[[], bytes], str]]:
         ("time-backwards.mcap", "log", lambda: _frames([_frame(5), _frame(4)]), "increasing"),
         ("nul-in-track-id.mcap", "log", lambda: _frames(unicode_ids), "printable"),
         ("not-mcap-path-traversal-name.mcap", "log", lambda: b"../../../../etc/passwd\n" * 8, "not an MCAP file"),
+        ("pb-wrong-wire-type.mcap", "log", lambda: _pb_log(PB_WRONG_WIRE_TYPE), "wire type 2"),
+        ("pb-overlong-varint.mcap", "log", lambda: _pb_log(PB_OVERLONG_VARINT), "wire format was corrupt"),
+        ("pb-packed-field-lies-about-its-length.mcap", "log", lambda: _pb_log(PB_PACKED_LIES),
+         "wire format was corrupt"),
+        ("pb-deep-nesting.mcap", "log", lambda: _pb_log(PB_DEEP_GROUPS), "wire format was corrupt"),
         ("map-dangling-successor.json", "map", lambda: _map([_lane("a", 0, successors=["nowhere"])]),
          "unknown lane"),
         ("map-self-loop.json", "map", lambda: _map([_lane("a", 0, successors=["a"], predecessors=["a"])]),
@@ -175,6 +251,10 @@ def corpus() -> list[tuple[str, str, Callable[[], bytes], str]]:
          lambda: _map([{"id": "a", "centerline": [[0, 0], [float("nan"), 0]], "width_m": 3.5}]), "non-finite"),
         ("map-element-bomb.xml.gz", "map", element_bomb, "more XML elements than the limit"),
         ("map-osm-node-flood.osm", "map", osm_node_flood, "more XML elements than the limit"),
+        ("map-osm-entity-expansion.osm", "map", osm_entity_expansion, "not well-formed XML"),
+        ("map-commonroad-external-entity.xml", "map", commonroad_external_entity, "not well-formed XML"),
+        ("map-osm-huge-attribute.osm", "map", osm_huge_attribute, "no lanes"),
+        ("map-osm-lanelets-of-missing-ways.osm", "map", osm_missing_ways, "no lanes"),
         ("map-centerline-100k-points.json", "map",
          lambda: _map([{"id": "a", "centerline": [[float(i), 0.0] for i in range(100_000)], "width_m": 3.5}]),
          "more points than the limit"),

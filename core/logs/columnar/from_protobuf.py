@@ -32,6 +32,7 @@ from google.protobuf import message_factory
 from google.protobuf.descriptor import Descriptor
 from google.protobuf.descriptor_pb2 import DescriptorProto, EnumDescriptorProto, FileDescriptorProto
 from google.protobuf.message import DecodeError
+from google.protobuf.unknown_fields import UnknownFieldSet
 
 from core.logs.columnar import Undecided
 from core.logs.columnar.checks import increasing_within, starts_of, unique_per_group
@@ -161,9 +162,17 @@ class ProtobufChannel:
 
     def _parsed(self) -> list[Any]:
         try:
-            return list(map(self._parse, self._messages))
+            messages = list(map(self._parse, self._messages))
         except DecodeError as exc:
             raise Undecided(f"a message does not parse: {exc}") from exc
+        # A known field sent with another wire type parses as an unknown one and reads as its default;
+        # the reference pass names it (core.logs.decode._check_wire_types).
+        known = self._descriptor.fields_by_number
+        for m in messages:
+            unknown = UnknownFieldSet(m)
+            if len(unknown) and any(f.field_number in known for f in unknown):
+                raise Undecided("a known field has another wire type")
+        return messages
 
     def _column_form(self, messages: Sequence[Any], rows: str, columns: Sequence[str],
                      others: Sequence[str] = ()) -> np.ndarray | None:
