@@ -168,6 +168,9 @@ def test_full_job_bundle_etag_and_report(app_client, keys, alpha_logs, tmp_path)
     assert [x["id"] for x in manifest["eval_logs"]] == [alpha_logs[2]]
 
     report = app_client.get(f"/v1/bundles/{job['bundle_id']}/report", headers=vh).json()
+    # The served report is the bundle's, with today's deletion marks on its split (none deleted here).
+    assert report["split"].pop("deleted_logs") == []
+    assert all(e.pop("deleted") is False for e in report["split"]["train_logs"] + report["split"]["eval_logs"])
     assert report == json.loads(files["report.json"])
     assert "no map" in report["training"]["fit"]["semantic_lstm"]["skipped"]
     assert "semantic_lstm" not in report["metrics"]
