@@ -19,6 +19,8 @@ from pathlib import Path
 
 import zstandard
 
+from tests.core.logs.protowire import tag, varint
+
 MAGIC = b"\x89MCAP0\r\n"
 T0 = 1_700_000_000_000_000_000
 OBSTACLES = "/perception/obstacles"
@@ -57,28 +59,15 @@ def _pb_channel() -> bytes:
     return schema + channel
 
 
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        byte, n = n & 0x7F, n >> 7
-        out.append(byte | (0x80 if n else 0))
-        if not n:
-            return bytes(out)
-
-
 def _pb_log(*payloads: bytes) -> bytes:
     return _mcap(_pb_channel() + b"".join(_message(k, p) for k, p in enumerate(payloads)))
 
 
-def _pb_tag(field: int, wire: int) -> bytes:
-    return _varint(field << 3 | wire)
-
-
 # Hostile protobuf payloads of a PerceptionFrame (core/logs/schemas/fleetcast_log.proto).
-PB_WRONG_WIRE_TYPE = _pb_tag(1, 2) + _varint(3) + b"abc"  # timestamp_ns (a varint) sent as bytes
-PB_OVERLONG_VARINT = _pb_tag(1, 0) + b"\xff" * 11 + b"\x01"  # a varint of 12 bytes; 10 is the most there is
-PB_PACKED_LIES = _pb_tag(5, 2) + _varint(1_000_000) + struct.pack("<2d", 1.0, 2.0)  # packed x: 16 of 1 MB
-PB_DEEP_GROUPS = _pb_tag(999, 3) * 200_000  # unknown field 999 opening 200,000 nested groups
+PB_WRONG_WIRE_TYPE = tag(1, 2) + varint(3) + b"abc"  # timestamp_ns (a varint) sent as bytes
+PB_OVERLONG_VARINT = tag(1, 0) + b"\xff" * 11 + b"\x01"  # a varint of 12 bytes; 10 is the most there is
+PB_PACKED_LIES = tag(5, 2) + varint(1_000_000) + struct.pack("<2d", 1.0, 2.0)  # packed x: 16 of 1 MB
+PB_DEEP_GROUPS = tag(999, 3) * 200_000  # unknown field 999 opening 200,000 nested groups
 
 
 def _mcap(body: bytes) -> bytes:
