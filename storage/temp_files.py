@@ -77,9 +77,10 @@ def upload_spool_dir(home: Path) -> Path:
 
 def clean_upload_spool(home: Path, older_than_s: float = 3600.0) -> int:
     """Remove partial uploads left by an API process that died mid-upload (run at start-up and by the
-    reaper), and lane graphs a map parser was writing when its worker died (workers/map_parse.py). An
-    upload another live API process is receiving stays: its owner is in its name."""
-    return remove_orphans(upload_spool_dir(home), ("up-", "map-"), older_than_s)
+    reaper), lane graphs a map parser was writing when its worker died (workers/map_parse.py), and
+    resumable uploads a worker was assembling when it died (workers/ingest.py). A file another live
+    process is writing stays: its owner is in its name."""
+    return remove_orphans(upload_spool_dir(home), ("up-", "map-", "asm-"), older_than_s)
 
 
 def create_secret_once(path: Path, make: Callable[[], bytes]) -> bytes:
