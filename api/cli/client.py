@@ -26,13 +26,15 @@ class FleetcastClient:
 
     def _check(self, resp: httpx.Response, ok: tuple[int, ...] = (200, 201, 202)) -> httpx.Response:
         if resp.status_code not in ok:
+            error = None
             try:
                 body = resp.json()
                 message = body.get("message", resp.text)
-            except ValueError:
+                error = body.get("error")
+            except (ValueError, AttributeError):
                 message = resp.text
             raise ClientError(f"{resp.request.method} {resp.request.url.path} → {resp.status_code}: {message}",
-                              status=resp.status_code)
+                              status=resp.status_code, error=error)
         return resp
 
     def get(self, path: str, **kw: Any) -> Any:

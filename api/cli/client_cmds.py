@@ -73,7 +73,7 @@ def _resumable(uploader: ResumableUploader, via: str, area: str, f: Path, sha: s
         try:
             return uploader.direct(area, f, sha, on_progress, obstacles=obstacles_topic)
         except ClientError as e:
-            if via == "direct" or e.where.get("status") != 409 or "S3 storage backend" not in str(e):
+            if via == "direct" or e.where.get("error") != "direct_unavailable":
                 raise
     return uploader.tus(area, f, sha, on_progress, obstacles=obstacles_topic)
 

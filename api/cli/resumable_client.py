@@ -37,9 +37,14 @@ class UploadOutcome:
 
 
 def _transient(e: BaseException) -> bool:
+    """Worth another try: the link, an overloaded or restarting service, or an offset that moved. Other
+    conflicts (no S3 backend, an upload already closed) answer the same every time."""
     if isinstance(e, httpx.TransportError):
         return True
-    return isinstance(e, ClientError) and e.where.get("status") in (409, 423, 429, 500, 502, 503, 504)
+    if not isinstance(e, ClientError):
+        return False
+    status = e.where.get("status")
+    return status in (423, 429, 500, 502, 503, 504) or (status == 409 and e.where.get("error") == "offset_mismatch")
 
 
 def file_sha256(path: Path, on_progress: Callable[[int], None] | None = None) -> str:
