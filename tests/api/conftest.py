@@ -14,7 +14,9 @@ from tests.support import start_worker, stop, wait_for
 GEOFENCE = [[-118.37, 34.13], [-118.35, 34.13], [-118.35, 34.15], [-118.37, 34.15]]
 
 
-@pytest.fixture(scope="session")
+# Package scope: the worker and the app's reaper thread stop when tests/api ends, so no later suite
+# (the reaper's own tests, the dashboard's) has its queued tasks taken by a worker it did not start.
+@pytest.fixture(scope="package")
 def app_client(test_home) -> Iterator[TestClient]:
     from api.app import app
     from storage.migrate import upgrade_to_head
@@ -32,7 +34,7 @@ def app_client(test_home) -> Iterator[TestClient]:
         stop(worker)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def keys(app_client) -> dict[str, str]:
     from storage.api_keys import create_key
     from storage.db import session_scope
@@ -49,7 +51,7 @@ def auth(key: str) -> dict[str, str]:
     return {"Authorization": f"Bearer {key}"}
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def areas(app_client, keys) -> list[str]:
     for name in ("alpha", "beta"):
         r = app_client.post("/v1/areas", headers=auth(keys["admin"]), json={
