@@ -63,6 +63,14 @@ class AreaPublic(AreaBase):
     created_at: datetime
 
 
+class AreaDeletion(BaseModel):
+    """A deletion accepted: the area is out of every scope, and a worker is removing its data."""
+
+    area: str
+    id: str
+    state: Literal["deleting"]
+
+
 class MapVersionPublic(BaseModel):
     model_config = ConfigDict(from_attributes=True)
     id: str

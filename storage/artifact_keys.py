@@ -66,9 +66,14 @@ def feature_hashes(cfg: JobConfig, topics: Mapping[str, str], map_sha256: str | 
     return hashes
 
 
-def static_layer_blob(layer_key: str) -> str:
+def static_layer_prefix(map_sha256: str) -> str:
+    """Every cached static layer of one map, whatever its raster config (what deleting the map removes)."""
+    return f"raster/static/{map_sha256}/"
+
+
+def static_layer_blob(map_sha256: str, layer_key: str) -> str:
     """The rasterizer's static map layer (core.raster.static_layer_key names it)."""
-    return f"raster/static/{layer_key}.layer"
+    return f"{static_layer_prefix(map_sha256)}{layer_key}.layer"
 
 
 # Models, evaluation

@@ -36,6 +36,9 @@ class Area(Base):
     job_budget_hours: Mapped[float | None] = mapped_column(Float, default=None)
     # Logs older than this many days are deleted by the reaper (workers/log_deletion.py); None: kept.
     retention_days: Mapped[int | None] = mapped_column(Integer, default=None)
+    # Set when an admin deletes the area (workers/area_deletion.py): from then on no caller sees it, and a
+    # worker removes its rows and blobs, the area's row last. Re-set at each (re)queue of that worker task.
+    deleting_since: Mapped[datetime | None] = mapped_column(default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 

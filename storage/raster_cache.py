@@ -10,7 +10,7 @@ from storage.blobs import BlobStore
 
 
 def static_layer(blobs: BlobStore, map_sha256: str, graph: LaneGraph, config: RasterConfig) -> StaticLayer:
-    key = artifact_keys.static_layer_blob(static_layer_key(map_sha256, config))
+    key = artifact_keys.static_layer_blob(map_sha256, static_layer_key(map_sha256, config))
     if blobs.exists(key):
         return StaticLayer.from_bytes(blobs.get_bytes(key))
     layer = render_static_layer(graph, config)

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
 from storage.models import (
@@ -31,6 +31,63 @@ def area_by_name(session: Session, name: str) -> Area | None:
 
 def area_by_id(session: Session, area_id: str) -> Area | None:
     return session.get(Area, area_id)
+
+
+def mark_area_deleting(session: Session, area_id: str, now: datetime) -> bool:
+    """Takes the area out of every caller's scope; False when its deletion was requested already."""
+    res = session.execute(update(Area).where(Area.id == area_id, Area.deleting_since.is_(None))
+                          .values(deleting_since=now))
+    return res.rowcount == 1
+
+
+def areas_being_deleted(session: Session, cutoff: datetime) -> list[Area]:
+    """Areas whose deletion was (re)queued before `cutoff` and that still exist: the task was lost."""
+    return list(session.scalars(select(Area).where(Area.deleting_since.is_not(None), Area.deleting_since < cutoff)))
+
+
+def jobs_blocking_area_deletion(session: Session, area_id: str) -> list[Job]:
+    """Queued or running jobs that the area's deletion would pull data from under: its own, and those of
+    other areas that train on its logs (a base area) or start from one of its bundles."""
+    log_ids = set(session.scalars(select(DriveLogRecord.id).where(DriveLogRecord.area_id == area_id)))
+    bundle_ids = set(session.scalars(select(Bundle.id).where(Bundle.area_id == area_id)))
+    blocking = []
+    for job in session.scalars(select(Job).where(Job.state.in_(("queued", "running")))):
+        spec = job.spec or {}
+        reads = set(spec.get("train_log_ids") or []) | set(spec.get("eval_log_ids") or [])
+        if (job.area_id == area_id or reads & log_ids or spec.get("warm_start_bundle_id") in bundle_ids
+                or area_id in (spec.get("base_area_ids") or [])):
+            blocking.append(job)
+    return blocking
+
+
+def shas_held_elsewhere(session: Session, area_id: str, column) -> set[str]:  # noqa: ANN001 - a sha256 column
+    """Content hashes (of logs or maps: `column`) that another area holds too: what they share is kept."""
+    model = column.class_
+    return set(session.scalars(select(column).where(model.area_id != area_id)))
+
+
+def output_keys_outside(session: Session, area_id: str) -> set[str]:
+    """The stage outputs (models, reports) of other areas' jobs: derived artifacts they share are kept."""
+    q = (select(JobStage.output_key).join(Job, JobStage.job_id == Job.id)
+         .where(Job.area_id != area_id, JobStage.output_key.is_not(None)))
+    return set(session.scalars(q))
+
+
+def delete_area_rows(session: Session, area_id: str) -> int:
+    """Every row of the area, children first, and the area's own row last; the number of rows removed."""
+    job_ids = select(Job.id).where(Job.area_id == area_id).scalar_subquery()
+    removed = 0
+    for stmt in (delete(BundleChannelEvent).where(BundleChannelEvent.area_id == area_id),
+                 delete(Bundle).where(Bundle.area_id == area_id),
+                 delete(JobStagePart).where(JobStagePart.job_id.in_(job_ids)),
+                 delete(JobStage).where(JobStage.job_id.in_(job_ids)),
+                 delete(Job).where(Job.area_id == area_id),
+                 delete(UploadSession).where(UploadSession.area_id == area_id),
+                 delete(DriveLogRecord).where(DriveLogRecord.area_id == area_id),
+                 delete(MapVersion).where(MapVersion.area_id == area_id),
+                 delete(Area).where(Area.id == area_id)):
+        removed += session.execute(stmt).rowcount or 0
+    return removed
 
 
 # Maps
@@ -133,6 +190,13 @@ def count_logs_with_sha(session: Session, sha256: str) -> int:
 
 def feature_shards_of(session: Session, log_sha256: str) -> list[FeatureShard]:
     return list(session.scalars(select(FeatureShard).where(FeatureShard.log_sha256 == log_sha256)))
+
+
+def delete_feature_shards(session: Session, shard_ids: Sequence[str], batch: int = 500) -> int:
+    """Index rows by id, in batches (SQLite bounds the parameters of one statement)."""
+    ids = list(shard_ids)
+    return sum(session.execute(delete(FeatureShard).where(FeatureShard.id.in_(ids[i:i + batch]))).rowcount or 0
+               for i in range(0, len(ids), batch))
 
 
 def referenced_blob_keys(session: Session) -> set[str]:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from sqlalchemy import ColumnElement, select, true
+from sqlalchemy import ColumnElement, and_, select, true
 from sqlalchemy.orm import Session
 
 from storage.models import Area, Bundle, DriveLogRecord, Job, UploadSession
@@ -23,12 +23,14 @@ ALL_AREAS = "*"
 
 @dataclass(frozen=True, slots=True)
 class AreaScope:
-    """The area names a caller may see; "*" sees every area."""
+    """The area names a caller may see; "*" sees every area. An area being deleted is seen by no one, so
+    from the moment its deletion is accepted nothing can be read, uploaded or started in it."""
 
     areas: tuple[str, ...]
 
     def clause(self) -> ColumnElement[bool]:
-        return true() if ALL_AREAS in self.areas else Area.name.in_(self.areas)
+        named = true() if ALL_AREAS in self.areas else Area.name.in_(self.areas)
+        return and_(Area.deleting_since.is_(None), named)
 
 
 def areas(session: Session, scope: AreaScope) -> list[Area]:
@@ -37,6 +39,13 @@ def areas(session: Session, scope: AreaScope) -> list[Area]:
 
 def area(session: Session, scope: AreaScope, name: str) -> Area | None:
     return session.scalar(select(Area).where(Area.name == name, scope.clause()))
+
+
+def area_being_deleted(session: Session, scope: AreaScope, name: str) -> bool:
+    """Whether an area of this name, in scope but for its deletion, is being deleted: its name is not
+    free yet."""
+    named = true() if ALL_AREAS in scope.areas else Area.name.in_(scope.areas)
+    return session.scalar(select(Area.id).where(Area.name == name, named, Area.deleting_since.is_not(None))) is not None
 
 
 def job(session: Session, scope: AreaScope, job_id: str) -> tuple[Job, Area] | None:

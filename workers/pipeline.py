@@ -43,6 +43,10 @@ def enqueue_upload_assembly(upload_id: str) -> None:
     celery_app.send_task("fleetcast.assemble_upload", (upload_id,), queue="cpu")
 
 
+def enqueue_area_deletion(area_id: str) -> None:
+    celery_app.send_task("fleetcast.delete_area", (area_id,), queue="cpu")
+
+
 def enqueue_map_validation(map_id: str) -> None:
     celery_app.send_task("fleetcast.validate_map", (map_id,), queue="cpu")
 

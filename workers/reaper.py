@@ -55,6 +55,7 @@ def reap_once(settings: Settings, now: datetime | None = None) -> Reaped:
                 jobs += 1
                 _restart_or_leave(s, job.id, reason, job.run < settings.stage_max_attempts, settings)
     expired, requeued = reap_uploads(settings, now)
+    requeue_area_deletions(stall_cutoff, now)
     retired = retire_logs(now)
     temp = clean_temporaries(settings)
     swept = 0
@@ -82,6 +83,25 @@ def retire_logs(now: datetime) -> int:
     if retired:
         log.warning("retention: deleted %d log(s) past their area's retention", retired)
     return retired
+
+
+def requeue_area_deletions(cutoff: datetime, now: datetime) -> int:
+    """An area still there a pickup timeout after its deletion was queued lost its purge (the broker was
+    down, or the worker died): queue it again, once per timeout."""
+    from workers.pipeline import enqueue_area_deletion
+
+    with session_scope() as s:
+        due = []
+        for area in repo.areas_being_deleted(s, cutoff):
+            area.deleting_since = now
+            due.append(area.id)
+    for area_id in due:
+        try:
+            enqueue_area_deletion(area_id)
+            log.warning("area %s: its deletion was not finished; queued again", area_id)
+        except Exception as e:  # noqa: BLE001 - the broker is down: the next pass tries again
+            log.warning("area %s: could not queue its deletion again: %s", area_id, e)
+    return len(due)
 
 
 def reap_uploads(settings: Settings, now: datetime) -> tuple[int, int]:

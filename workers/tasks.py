@@ -17,7 +17,7 @@ from storage import repositories as repo
 from storage.blobs import StorageError, get_blob_store
 from storage.db import session_scope
 from storage.settings import get_settings
-from workers import ingest
+from workers import area_deletion, ingest
 from workers.celery_app import celery_app
 from workers.context import load_context
 from workers.heartbeat import heartbeat
@@ -74,6 +74,15 @@ def assemble_upload(upload_id: str) -> str | None:
     """A finished resumable upload, read back and checked against its declared size and sha256, becomes a
     log (workers/ingest.py). Storage errors are retried; the reaper re-queues one left assembling."""
     return ingest.assemble_upload(upload_id)
+
+
+@celery_app.task(name="fleetcast.delete_area", acks_late=True, reject_on_worker_lost=True,
+                 autoretry_for=(StorageError,), retry_backoff=2, retry_backoff_max=60, max_retries=6)
+def delete_area(area_id: str) -> int | None:
+    """Remove an area whose deletion an admin accepted (workers/area_deletion.py); the reaper re-queues it
+    while the area still exists."""
+    purged = area_deletion.purge(area_id, get_settings())
+    return None if purged is None else purged.blobs_removed
 
 
 def _decide(log_id: str, status: str, reason: str | None, stats: dict | None = None,

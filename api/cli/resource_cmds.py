@@ -14,7 +14,7 @@ from api.cli.client_cmds import KEY, URL, client, follow
 from api.cli.render import console
 from core.errors import FleetcastError
 
-areas_app = typer.Typer(help="Areas: list (the default), create, show.")
+areas_app = typer.Typer(help="Areas: list (the default), create, show, delete.")
 maps_app = typer.Typer(help="An area's map versions: put, list, show.", no_args_is_help=True)
 logs_app = typer.Typer(help="An area's drive logs and their validation status.", no_args_is_help=True)
 jobs_app = typer.Typer(help="Jobs: start, list, cancel, retry.", no_args_is_help=True)
@@ -141,6 +141,19 @@ def areas_show(name: str = typer.Argument(...), as_json: bool = JSON, url: str |
         console.print(f"  newest upload: {_map_line(maps[-1])}")
     counts = _counts(logs)
     console.print("  logs: " + (", ".join(f"{n} {s}" for s, n in counts.items()) or "none yet (fleetcast upload)"))
+
+
+@areas_app.command("delete")
+def areas_delete(name: str = typer.Argument(...),
+                 yes: bool = typer.Option(False, "--yes", help="Do not ask for confirmation"),
+                 url: str | None = URL, key: str | None = KEY) -> None:
+    """Delete an area with its logs, maps, jobs and bundles (admin). It is gone for every caller at once;
+    a worker removes its data. Refused while a job that needs it is queued or running."""
+    c = client(url, key)
+    if not yes:
+        typer.confirm(f"Delete area {name} and everything of it (logs, maps, jobs, bundles)?", abort=True)
+    done = c._check(c.http.delete(f"/v1/areas/{name}"), ok=(202,)).json()
+    console.print(f"deleting area {name} ({done['id']}): it is gone for every caller; a worker removes its data")
 
 
 def _counts(logs: list[dict]) -> dict[str, int]:

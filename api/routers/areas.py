@@ -7,11 +7,12 @@ from sqlalchemy.exc import IntegrityError
 
 from api.deps import PrincipalDep, SessionDep, visible_area
 from api.errors import ApiError
-from api.schemas import AreaCreate, AreaPublic, AreaUpdate
+from api.schemas import AreaCreate, AreaDeletion, AreaPublic, AreaUpdate
 from core.logs.contract import Topics
 from core.logs.validate import check_topics
 from storage import scoped
 from storage.models import Area
+from workers import area_deletion
 
 router = APIRouter(prefix="/v1/areas", tags=["areas"])
 
@@ -29,6 +30,9 @@ def create_area(body: AreaCreate, session: SessionDep, principal: PrincipalDep) 
         session.commit()
     except IntegrityError:
         session.rollback()
+        if scoped.area_being_deleted(session, principal.scope, body.name):
+            raise ApiError(409, "area_deleting", f"area {body.name!r} is being deleted; create it again once "
+                           "its deletion has finished") from None
         raise ApiError(409, "conflict", f"area {body.name!r} already exists") from None
     return area
 
@@ -56,3 +60,21 @@ def update_area(area: str, body: AreaUpdate, session: SessionDep, principal: Pri
         row.retention_days = body.retention_days
     session.commit()
     return row
+
+
+@router.delete("/{area}", status_code=202, response_model=AreaDeletion,
+               responses={409: {"description": "A queued or running job needs the area"}})
+def delete_area(area: str, session: SessionDep, principal: PrincipalDep) -> AreaDeletion:
+    """Delete the area with everything of it: logs, maps, uploads, jobs, bundles, and the data derived
+    from them that no other area shares (admin). From this answer on the area is gone for every caller;
+    a worker removes its data. Refused while one of its jobs, or a job that trains on its logs or starts
+    from its bundles, is queued or running."""
+    principal.require("admin")
+    row = visible_area(session, principal, area)
+    area_id = row.id
+    session.rollback()  # the deletion is accepted in its own transaction
+    try:
+        area_deletion.begin(area_id)
+    except area_deletion.AreaInUse as e:
+        raise ApiError(409, "area_in_use", e.message, **e.where) from e
+    return AreaDeletion(area=area, id=area_id, state="deleting")

@@ -35,6 +35,7 @@ POLICY: dict[tuple[str, str], tuple[tuple[str, ...], int]] = {
     ("GET", "/v1/areas"): (ALL, 403),
     ("GET", "/v1/areas/{area}"): (ALL, 403),
     ("PATCH", "/v1/areas/{area}"): (("admin",), 403),
+    ("DELETE", "/v1/areas/{area}"): (("admin",), 403),
     ("GET", "/v1/areas/{area}/maps"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/maps/{version}"): (STAFF, 403),
     ("GET", "/v1/areas/{area}/maps/{version}/lane-graph"): (STAFF, 403),
@@ -142,6 +143,15 @@ def _fresh_log(app_client, admin: str) -> str:  # noqa: ANN001 - a TestClient
     return app_client.post("/v1/areas/matrix/logs", headers=auth(admin), content=path.read_bytes()).json()["id"]
 
 
+def _fresh_area(app_client, admin: str) -> str:  # noqa: ANN001 - a TestClient
+    """An area of its own for the admin's deletion; the other roles are refused the shared one."""
+    name = f"matrix-delete-{next(_names)}"
+    r = app_client.post("/v1/areas", headers=auth(admin), json={
+        "name": name, "geofence": [[0, 0], [0.01, 0], [0.01, 0.01]], "origin_lat": 0.005, "origin_lon": 0.005})
+    assert r.status_code == 201, r.text
+    return name
+
+
 def test_every_endpoint_has_a_policy(app_client):
     ops = {(m.upper(), p) for p, item in app_client.app.openapi()["paths"].items() for m in item}
     assert ops == set(POLICY), {"without a policy": ops - set(POLICY), "gone": set(POLICY) - ops}
@@ -161,6 +171,8 @@ def test_role_and_scope(app_client, world, method, path):
                 continue  # an admin key sees every area
             if (method, path) == ("DELETE", "/v1/areas/{area}/logs/{log_id}"):
                 url = path.format(**{**values, "log_id": _fresh_log(app_client, keys["admin_in"])})
+            if (method, path) == ("DELETE", "/v1/areas/{area}") and role == "admin":
+                url = path.format(**{**values, "area": _fresh_area(app_client, keys["admin_in"])})
             r = app_client.request(method, url, headers=auth(keys[f"{role}_{scope}"]),
                                    **_body(method, path, log_bytes))
             got = (role, scope, method, url, r.status_code, r.text[:200])
