@@ -17,6 +17,8 @@ import time
 import uuid
 from collections import OrderedDict, deque
 
+from storage.settings import Settings, limits_redis_url
+
 log = logging.getLogger("fleetcast.api.auth")
 
 WINDOW_S = 60.0
@@ -100,10 +102,9 @@ class RedisFailedAuthLimiter:
 _limiters: dict[str, FailedAuthLimiter | RedisFailedAuthLimiter] = {}
 
 
-def auth_limiter(settings) -> FailedAuthLimiter | RedisFailedAuthLimiter:  # noqa: ANN001 - Settings
+def auth_limiter(settings: Settings) -> FailedAuthLimiter | RedisFailedAuthLimiter:
     """The process's limiter: Redis-backed where Redis is configured, else in memory."""
-    url = settings.limits_redis_url or (settings.broker_url if settings.broker_url.startswith(("redis://", "rediss://"))
-                                        else "")
+    url = limits_redis_url(settings)
     limiter = _limiters.get(url)
     if limiter is None:
         limiter = _limiters[url] = RedisFailedAuthLimiter(url) if url else FailedAuthLimiter()

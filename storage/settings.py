@@ -37,10 +37,14 @@ class Settings(BaseSettings):
 
     max_upload_bytes: int = 4 * 1024**3
     max_body_bytes: int = 1024 * 1024  # every request body but the log and map uploads (api/body_limit.py)
-    # Upload bytes one `fleetcast serve` reads per second, all uploads together (api/services/ingest_limit.py),
-    # so streaming bodies leave CPU for status reads; 125 MB/s is what a 1 Gbit/s link carries. Its
-    # --api-processes share it evenly; more API hosts add theirs. 0 turns the limit off.
+    # Upload bytes one API host reads per second, all uploads together (api/services/ingest_limit.py), so
+    # streaming bodies leave CPU for status reads; 125 MB/s is what a 1 Gbit/s link carries. With Redis its
+    # processes share one bucket there, under `ingest_budget_scope` (empty: the host name; hosts that name
+    # the same scope share one budget); without, each of its `api_processes` keeps an even share. 0: off.
     ingest_mb_per_s: float = Field(125.0, ge=0)
+    ingest_budget_scope: str = ""
+    # API processes on this host (`fleetcast serve --api-processes` sets it for its processes).
+    api_processes: int = Field(1, ge=1, le=64)
     # Invalid API keys one client address may send per minute before its keyed requests get 429
     # (api/auth_limits.py); 0 turns the limit off.
     auth_failures_per_minute: int = 20
@@ -147,3 +151,11 @@ class Settings(BaseSettings):
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:
     return Settings()
+
+
+def limits_redis_url(settings: Settings) -> str:
+    """Where the limits shared by every API process and host are kept (failed keys, the ingest budget):
+    `limits_redis_url`, else the broker's Redis when the broker is Redis; empty: each process keeps its own."""
+    if settings.limits_redis_url:
+        return settings.limits_redis_url
+    return settings.broker_url if settings.broker_url.startswith(("redis://", "rediss://")) else ""

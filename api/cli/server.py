@@ -116,7 +116,7 @@ def serve(
         from storage.logging_setup import configure_logging
 
         configure_logging(settings.log_format)
-        os.environ.update(ingest_share_env(settings.ingest_mb_per_s, api_processes))
+        os.environ.update(ingest_share_env(api_processes))
         # log_config=None keeps the handler above: uvicorn's own loggers propagate to it.
         # X-Forwarded-For only from the configured proxies: uvicorn's default believes 127.0.0.1, so
         # anything on the host could pick the address the failed-auth limiter counts.
@@ -130,10 +130,10 @@ def serve(
             _stop_worker(proc)
 
 
-def ingest_share_env(mb_per_s: float, api_processes: int) -> dict[str, str]:
-    """The ingest budget is the host's: each of its API processes (which read the environment) gets an
-    even share."""
-    return {} if api_processes <= 1 else {"FLEETCAST_INGEST_MB_PER_S": repr(mb_per_s / api_processes)}
+def ingest_share_env(api_processes: int) -> dict[str, str]:
+    """The ingest budget is the host's: its API processes (which read the environment) share one bucket in
+    Redis, or each keep an even share without it (api/services/ingest_limit.py)."""
+    return {"FLEETCAST_API_PROCESSES": str(api_processes)}
 
 
 def _stop_worker(proc: subprocess.Popen) -> None:

@@ -62,7 +62,7 @@ async def upload_log(
     overrides = {"obstacles": obstacles_topic, "pose": pose_topic, "plan": plan_topic, "metadata": metadata_topic}
     topics.update({k: v for k, v in overrides.items() if v})
     path, sha, size = await spool_upload(request.stream(), settings.home_dir, settings.max_upload_bytes,
-                                         ingest_limiter(settings.ingest_mb_per_s))
+                                         ingest_limiter(settings))
     try:
         row, created = await run_in_threadpool(_register, area_id, path, sha, size, filename, topics)
     finally:

@@ -55,7 +55,7 @@ async def upload_map(
     area_id = await run_in_threadpool(_visible_area_id, principal, area)
     # Streamed to disk, never held in memory; the API parses nothing (docs/map-format.md, "Limits").
     path, sha, size = await spool_upload(request.stream(), settings.home_dir, MAX_MAP_BYTES,
-                                         ingest_limiter(settings.ingest_mb_per_s))
+                                         ingest_limiter(settings))
     try:
         if size == 0:
             raise ApiError(400, "empty_body", "the request body must hold the map file")

@@ -127,7 +127,7 @@ async def append_part(settings: Settings, up: UploadSession, offset: int, stream
         raise ApiError(413, "part_too_large", f"a part may hold at most {room} bytes here (the remaining length, "
                                               f"and at most {settings.upload_part_max_bytes} per request)")
     try:
-        path, _, size = await spool_upload(stream, settings.home_dir, room, ingest_limiter(settings.ingest_mb_per_s))
+        path, _, size = await spool_upload(stream, settings.home_dir, room, ingest_limiter(settings))
     except ClientDisconnect as e:  # the link dropped mid-part: expected here, and nothing was stored
         raise ApiError(400, "interrupted", f"the part at offset {offset} was interrupted; send it again") from e
     key = f"{artifact_keys.upload_part(up.id, offset)}-{secrets.token_hex(4)}"

@@ -12,7 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from api.errors import ApiError
-from api.services.ingest_limit import IngestLimiter
+from api.services.ingest_limit import Limiter
 from storage.temp_files import owned_tempfile, upload_spool_dir
 
 # Chunks arrive at up to 256 KiB; hashing and writing them a batch at a time costs one thread hop
@@ -56,7 +56,7 @@ async def _write(fh, digest, chunks: list[bytes]) -> None:  # noqa: ANN001 - a r
 
 
 async def spool_upload(stream: AsyncIterator[bytes], home: Path, max_bytes: int,
-                       limiter: IngestLimiter | None = None) -> tuple[Path, str, int]:
+                       limiter: Limiter | None = None) -> tuple[Path, str, int]:
     """Write the stream to a spool file; returns (path, sha256, size). Raises 413 past `max_bytes`.
     At most one batch (BATCH_BYTES plus a chunk) is held in memory. With a limiter, each chunk waits
     for its share of the process's ingest budget before the next one is read."""

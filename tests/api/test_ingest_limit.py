@@ -1,5 +1,5 @@
-"""The process's ingest budget (api/services/ingest_limit.py) on a simulated clock, and an upload
-through it: the limit slows reading, never changes what is stored."""
+"""The ingest budget (api/services/ingest_limit.py) on a simulated clock, and an upload through it: the
+limit slows reading, never changes what is stored. Shared through Redis: tests/e2e/test_shared_ingest_budget.py."""
 
 from __future__ import annotations
 
@@ -61,19 +61,24 @@ def test_zero_turns_the_limit_off_and_negative_is_refused() -> None:
         IngestLimiter(-1.0)
 
 
-def test_serve_splits_the_host_budget_among_its_processes() -> None:
+def test_without_redis_each_of_the_hosts_processes_keeps_an_even_share() -> None:
     from api.cli.server import ingest_share_env
     from storage.settings import Settings
 
-    assert ingest_share_env(125.0, 1) == {}
-    env = ingest_share_env(125.0, 2)
-    assert env == {"FLEETCAST_INGEST_MB_PER_S": "62.5"}
-    assert Settings(_env_file=None, **{"ingest_mb_per_s": env["FLEETCAST_INGEST_MB_PER_S"]}).ingest_mb_per_s == 62.5
+    env = ingest_share_env(2)
+    assert env == {"FLEETCAST_API_PROCESSES": "2"}
+    s = Settings(_env_file=None, broker_url="sqla+sqlite:////tmp/b.db", ingest_mb_per_s=125.0,
+                 api_processes=int(env["FLEETCAST_API_PROCESSES"]))
+    limiter = ingest_limiter(s)
+    assert isinstance(limiter, IngestLimiter) and limiter.bytes_per_s == 62.5 * MB
 
 
-def test_one_limiter_per_rate_in_a_process() -> None:
-    assert ingest_limiter(125.0) is ingest_limiter(125.0)
-    assert ingest_limiter(125.0) is not ingest_limiter(50.0)
+def test_one_limiter_per_configuration_in_a_process() -> None:
+    from storage.settings import Settings
+
+    s = Settings(_env_file=None, broker_url="sqla+sqlite:////tmp/b.db")
+    assert ingest_limiter(s) is ingest_limiter(s.model_copy())
+    assert ingest_limiter(s) is not ingest_limiter(s.model_copy(update={"ingest_mb_per_s": 50.0}))
 
 
 def test_a_limited_upload_is_paced_and_stored_whole(tmp_path) -> None:  # noqa: ANN001
