@@ -5,10 +5,12 @@ resident memory, CPU, open files and SQLite WAL size sampled every --sample-s.
 
 The load, all at once, for --minutes:
 - uploads: a fresh small log every 2 s, alternating the single request and tus (resumable) paths, each
-  followed until it is validated;
-- polls: the area and its logs, every 100 ms;
-- jobs: a constant-velocity job on the area's valid logs, one after the other;
-- pulls: the latest bundle's archive, every 15 s once there is one.
+  followed (by id) until it is validated;
+- polls: the area and the first page of its valid logs (`limit=50`), every 100 ms;
+- jobs: a constant-velocity job on the newest six valid logs, one after the other;
+- pulls: the newest bundle's archive (`bundles?limit=1`), every 15 s once there is one.
+Every read is bounded, as the API's paged lists are (api/pagination.py): a soak whose clients read the
+whole of an ever-growing list measures that list, not the service (docs/benchmarks.md, "Soak").
 
 Writes DIR/soak-<backend>.json (every sample, the outcome counts, and the slope of RSS and CPU over the
 last 5 minutes with its standard error) and DIR/soak-<backend>.png (the trend plots).
@@ -42,6 +44,7 @@ class Load:
         self.counts = {"uploads": 0, "uploads_valid": 0, "uploads_failed": 0, "jobs": 0, "jobs_succeeded": 0,
                        "pulls": 0, "polls": 0, "errors": 0}
         self.poll_s: list[float] = []
+        self.valid: list[str] = []  # log ids, in the order they were validated
         self.errors: list[str] = []
 
     def client(self) -> FleetcastClient:
@@ -72,6 +75,8 @@ class Load:
             self.counts["uploads"] += 1
             (row,) = c.wait_logs("soak", [log_id], timeout_s=120)
             self.counts["uploads_valid" if row["status"] == "valid" else "uploads_failed"] += 1
+            if row["status"] == "valid":
+                self.valid.append(log_id)
             self.stop.wait(2.0)
 
         self._guard(one)
@@ -80,7 +85,7 @@ class Load:
         http = httpx.Client(base_url=self.svc.url, headers={"Authorization": f"Bearer {self.svc.key}"}, timeout=30)
 
         def one() -> None:
-            for path in ("/v1/areas/soak", "/v1/areas/soak/logs?status=valid"):
+            for path in ("/v1/areas/soak", "/v1/areas/soak/logs?status=valid&limit=50"):
                 t = time.perf_counter()
                 http.get(path).raise_for_status()
                 self.poll_s.append(time.perf_counter() - t)
@@ -93,7 +98,7 @@ class Load:
         c = self.client()
 
         def one() -> None:
-            valid = [r["id"] for r in c.get("/v1/areas/soak/logs", params={"status": "valid"})]
+            valid = list(self.valid)
             if len(valid) < 2:
                 self.stop.wait(2.0)
                 return
@@ -115,9 +120,9 @@ class Load:
         c = self.client()
 
         def one() -> None:
-            bundles = c.get("/v1/areas/soak/bundles")
+            bundles = c.get("/v1/areas/soak/bundles", params={"limit": 1})
             if bundles:
-                c._check(c.http.get(f"/v1/bundles/{bundles[-1]['id']}/archive"), ok=(200,))
+                c._check(c.http.get(f"/v1/bundles/{bundles[0]['id']}/archive"), ok=(200,))
                 self.counts["pulls"] += 1
             self.stop.wait(15.0)
 
@@ -202,7 +207,7 @@ def main() -> None:
         stop.set()
         for th in threads:
             th.join(180)
-        remaining = c.get("/v1/areas/soak/logs")
+        remaining = c.logs("soak")
     t = np.array([s["t_s"] for s in samples])
     tail = t >= t[-1] - 300.0
     result = {"backend": svc.description, "minutes": args.minutes, "counts": load.counts,

@@ -6,9 +6,10 @@ from collections.abc import Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
+from core.errors import FleetcastError
 from storage.models import (
     Area,
     Bundle,
@@ -140,11 +141,37 @@ def log_by_id(session: Session, log_id: str) -> DriveLogRecord | None:
     return session.get(DriveLogRecord, log_id)
 
 
-def list_logs(session: Session, area_id: str, status: str | None = None) -> list[DriveLogRecord]:
-    q = select(DriveLogRecord).where(DriveLogRecord.area_id == area_id).order_by(DriveLogRecord.created_at)
+def list_logs(session: Session, area_id: str, status: str | None = None, limit: int | None = None,
+              after: str | None = None) -> list[DriveLogRecord]:
+    """The area's logs, oldest first; with `limit`, at most that many after the log `after` (a page)."""
+    q = select(DriveLogRecord).where(DriveLogRecord.area_id == area_id)
     if status:
         q = q.where(DriveLogRecord.status == status)
-    return list(session.scalars(q))
+    q = _page(session, q, DriveLogRecord, after, area_id, descending=False)
+    return list(session.scalars(q.limit(limit)))
+
+
+def _page(session: Session, q, model, after: str | None, area_id: str, descending: bool):  # noqa: ANN001, ANN202
+    """Keyset paging in (created_at, id) order: rows after the row `after`, which must be one of the
+    area's (else PageCursorUnknown), so a page never skips or repeats a row while others are added."""
+    order = (model.created_at.desc(), model.id.desc()) if descending else (model.created_at, model.id)
+    q = q.order_by(*order)
+    if after is None:
+        return q
+    mark = session.execute(select(model.created_at, model.id)
+                           .where(model.id == after, model.area_id == area_id)).first()
+    if mark is None:
+        raise PageCursorUnknown(f"no row {after!r} to page after in this area", after=after)
+    created, row_id = mark
+    if descending:
+        return q.where(or_(model.created_at < created, and_(model.created_at == created, model.id < row_id)))
+    return q.where(or_(model.created_at > created, and_(model.created_at == created, model.id > row_id)))
+
+
+class PageCursorUnknown(FleetcastError):
+    """`after` names no row of the list being paged."""
+
+    kind = "unknown_cursor"
 
 
 def logs_by_ids(session: Session, ids: Sequence[str]) -> dict[str, DriveLogRecord]:
@@ -287,8 +314,10 @@ def job_by_id(session: Session, job_id: str) -> Job | None:
     return session.get(Job, job_id)
 
 
-def list_jobs(session: Session, area_id: str) -> list[Job]:
-    return list(session.scalars(select(Job).where(Job.area_id == area_id).order_by(Job.created_at.desc())))
+def list_jobs(session: Session, area_id: str, limit: int | None = None, after: str | None = None) -> list[Job]:
+    """The area's jobs, newest first; with `limit`, a page after the job `after`."""
+    q = _page(session, select(Job).where(Job.area_id == area_id), Job, after, area_id, descending=True)
+    return list(session.scalars(q.limit(limit)))
 
 
 def stage(session: Session, job_id: str, name: str) -> JobStage | None:
@@ -445,8 +474,10 @@ def bundle_by_sha256(session: Session, area_id: str, sha256: str) -> Bundle | No
     return session.scalar(select(Bundle).where(Bundle.area_id == area_id, Bundle.sha256 == sha256).limit(1))
 
 
-def list_bundles(session: Session, area_id: str) -> list[Bundle]:
-    return list(session.scalars(select(Bundle).where(Bundle.area_id == area_id).order_by(Bundle.version.desc())))
+def list_bundles(session: Session, area_id: str, limit: int | None = None, after: str | None = None) -> list[Bundle]:
+    """The area's bundles, newest first; with `limit`, a page after the bundle `after`."""
+    q = _page(session, select(Bundle).where(Bundle.area_id == area_id), Bundle, after, area_id, descending=True)
+    return list(session.scalars(q.limit(limit)))
 
 
 def latest_bundle(session: Session, area_id: str) -> Bundle | None:

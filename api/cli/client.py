@@ -97,8 +97,17 @@ class FleetcastClient:
             time.sleep(0.3)
 
     # Logs
+    def every(self, path: str, params: dict | None = None) -> list[dict]:
+        """Every row of a paged list, following its `Link: rel="next"` pages (api/pagination.py)."""
+        resp = self._check(self.http.get(path, params={**(params or {}), "limit": 1000}))
+        rows: list[dict] = resp.json()
+        while (url := resp.links.get("next", {}).get("url")) is not None:
+            resp = self._check(self.http.get(url))  # the link carries the query, the cursor included
+            rows += resp.json()
+        return rows
+
     def logs(self, area: str, status: str | None = None) -> list[dict]:
-        return self.get(f"/v1/areas/{area}/logs", params={"status": status} if status else None)
+        return self.every(f"/v1/areas/{area}/logs", {"status": status} if status else None)
 
     def log(self, area: str, log_id: str) -> dict:
         return self.get(f"/v1/areas/{area}/logs/{log_id}")
@@ -114,8 +123,7 @@ class FleetcastClient:
     def wait_logs(self, area: str, ids: list[str], timeout_s: float = 300.0) -> list[dict]:
         deadline = time.monotonic() + timeout_s
         while True:
-            logs = {row["id"]: row for row in self.get(f"/v1/areas/{area}/logs")}
-            mine = [logs[i] for i in ids]
+            mine = [self.log(area, i) for i in ids]  # each by id: the area's other logs cost nothing
             if all(row["status"] in ("valid", "rejected") for row in mine):
                 return mine
             if time.monotonic() > deadline:
@@ -127,7 +135,7 @@ class FleetcastClient:
         return self.post(f"/v1/areas/{area}/jobs", {k: v for k, v in spec.items() if v is not None})
 
     def jobs(self, area: str) -> list[dict]:
-        return self.get(f"/v1/areas/{area}/jobs")
+        return self.every(f"/v1/areas/{area}/jobs")
 
     def job(self, job_id: str) -> dict:
         return self.get(f"/v1/jobs/{job_id}")

@@ -11,6 +11,7 @@ from fastapi.responses import StreamingResponse
 
 from api.deps import Principal, PrincipalDep, SessionDep, SettingsDep, visible_area
 from api.errors import ApiError, not_found
+from api.pagination import PageDep
 from api.schemas import BundlePublic, ChannelEventPublic, PromoteRequest, RollbackRequest, SigningKeyPublic
 from core.bundles.signing import ALGORITHM
 from core.bundles.verify import signed_latest
@@ -58,9 +59,12 @@ def _matches(if_none_match: str, etag: str) -> bool:
 
 
 @area_router.get("", response_model=list[BundlePublic])
-def list_bundles(area: str, request: Request, session: SessionDep, principal: PrincipalDep) -> list[BundlePublic]:
+def list_bundles(area: str, request: Request, response: Response, session: SessionDep, principal: PrincipalDep,
+                 page: PageDep) -> list[BundlePublic]:
+    """The area's bundles, newest first, a page at a time (api/pagination.py)."""
     row_area = visible_area(session, principal, area)
-    return [_public(request, b, row_area.name, session=session) for b in repo.list_bundles(session, row_area.id)]
+    rows = page.cut(repo.list_bundles(session, row_area.id, page.fetch(), page.after), request, response)
+    return [_public(request, b, row_area.name, session=session) for b in rows]
 
 
 @area_router.get("/latest", response_model=BundlePublic,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.orm import Session
 
@@ -17,6 +17,7 @@ from api.deps import (
     visible_area,
 )
 from api.errors import not_found
+from api.pagination import PageDep
 from api.schemas import JobCreate, JobPublic
 from api.services import jobs as service
 from storage import repositories as repo
@@ -39,10 +40,13 @@ def start_job(area: str, body: JobCreate, session: SessionDep, principal: Princi
 
 
 @area_router.get("", response_model=list[JobPublic])
-def list_jobs(area: str, session: SessionDep, principal: PrincipalDep) -> list[JobPublic]:
+def list_jobs(area: str, session: SessionDep, principal: PrincipalDep, page: PageDep, request: Request,
+              response: Response) -> list[JobPublic]:
+    """The area's jobs, newest first, a page at a time (api/pagination.py)."""
     principal.require("admin", "uploader")
     row_area = visible_area(session, principal, area)
-    return [service.job_public(j, row_area.name) for j in repo.list_jobs(session, row_area.id)]
+    rows = page.cut(repo.list_jobs(session, row_area.id, page.fetch(), page.after), request, response)
+    return [service.job_public(j, row_area.name) for j in rows]
 
 
 def _visible_job(session: Session, principal: Principal, job_id: str) -> tuple[Job, str]:

@@ -17,6 +17,7 @@ from api.deps import (
     visible_area,
 )
 from api.errors import ApiError, not_found
+from api.pagination import PageDep
 from api.schemas import LogPublic
 from api.services.ingest_limit import ingest_limiter
 from api.services.queueing import enqueue_validation
@@ -89,11 +90,13 @@ def _area_and_topics(credentials: Credentials, settings: Settings, area: str) ->
 
 @router.get("", response_model=list[LogPublic])
 def list_logs(
-    area: str, session: SessionDep, principal: PrincipalDep,
+    area: str, session: SessionDep, principal: PrincipalDep, page: PageDep, request: Request, response: Response,
     status: Annotated[str | None, Query(pattern="^(received|validating|valid|rejected)$")] = None,
 ) -> list[DriveLogRecord]:
+    """The area's logs, oldest first, a page at a time (api/pagination.py)."""
     principal.require("admin", "uploader")
-    return repo.list_logs(session, visible_area(session, principal, area).id, status)
+    rows = repo.list_logs(session, visible_area(session, principal, area).id, status, page.fetch(), page.after)
+    return page.cut(rows, request, response)
 
 
 @router.get("/{log_id}", response_model=LogPublic)
