@@ -303,6 +303,14 @@ def expire_uploads(session: Session, now: datetime) -> list[UploadSession]:
     return rows
 
 
+def forget_finished_uploads(session: Session, cutoff: datetime) -> int:
+    """Completed and failed sessions last changed before `cutoff` are deleted: their log (or their
+    failure's reason) has been there for the client to read long enough, and they hold nothing stored."""
+    res = session.execute(delete(UploadSession).where(UploadSession.state.in_(("completed", "failed")),
+                                                      UploadSession.updated_at < cutoff))
+    return res.rowcount or 0
+
+
 def stale_assemblies(session: Session, cutoff: datetime) -> list[UploadSession]:
     """Sessions handed to a worker that has not finished them since `cutoff` (lost task, broker down)."""
     return list(session.scalars(select(UploadSession).where(UploadSession.state == "assembling",

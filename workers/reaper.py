@@ -113,6 +113,8 @@ def reap_uploads(settings: Settings, now: datetime) -> tuple[int, int]:
 
     with session_scope() as s:
         expired = [(u.id, u.s3_upload_id) for u in repo.expire_uploads(s, now)]
+        # Sessions expired on an earlier pass had their parts removed then; a day on, the rows go too.
+        repo.forget_finished_uploads(s, now - timedelta(seconds=settings.upload_session_ttl_s))
     store = get_blob_store()
     for upload_id, s3_upload_id in expired:
         for key in store.list(artifact_keys.upload_prefix(upload_id)):

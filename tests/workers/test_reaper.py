@@ -130,3 +130,27 @@ def test_temporaries_of_dead_processes_go_and_a_live_writers_stay(settings, tmp_
     os.close(fd)
     assert remove_orphans(store.tmp, ("w-",)) == 0  # this process is alive: its file stays
     assert store.get_bytes("k/v") == b"x"
+
+
+def test_finished_upload_sessions_are_forgotten_a_session_lifetime_after_they_finished(settings):
+    from storage.db import session_scope
+    from storage.models import Area, UploadSession, utcnow
+    from workers.reaper import reap_once
+
+    now = utcnow()
+    old = now - timedelta(seconds=settings.upload_session_ttl_s + 60)
+    with session_scope() as s:
+        area = Area(name=f"forget-{now.timestamp()}", geofence=[[0, 0], [1, 0], [1, 1]], origin_lat=0, origin_lon=0)
+        s.add(area)
+        s.flush()
+        rows = {name: UploadSession(area_id=area.id, protocol="tus", state=state, size_bytes=1, sha256="0" * 64,
+                                    updated_at=at, expires_at=now + timedelta(hours=1))
+                for name, state, at in [("done", "completed", old), ("failed", "failed", old),
+                                        ("recent", "completed", now), ("open", "open", old)]}
+        s.add_all(rows.values())
+        s.flush()
+        ids = {name: row.id for name, row in rows.items()}
+    reap_once(settings)
+    with session_scope() as s:
+        left = {name for name, i in ids.items() if s.get(UploadSession, i) is not None}
+    assert left == {"recent", "open"}  # an open one is the expiry's business, by its own clock
