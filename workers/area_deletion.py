@@ -83,6 +83,8 @@ def purge(area_id: str, settings: Settings) -> PurgedArea | None:
         shard_keys = [(sh.id, sh.blob_key) for sha in {sha for sha, _ in logs} - shared_logs
                       for sh in repo.feature_shards_of(s, sha)]
         others = repo.output_keys_outside(s, area_id)
+        # Evaluations compared with the stable bundle of their time: the bundles that were ever stable.
+        stables = {e.bundle_id for e in repo.channel_history(s, area_id) if e.channel == "stable"}
         outputs = {st.output_key for job in repo.list_jobs(s, area_id) for st in job.stages
                    if st.output_key and st.output_key not in others and not st.output_key.endswith("/")}
     removed = _remove_uploads(store, uploads, area_id, settings)
@@ -90,7 +92,7 @@ def purge(area_id: str, settings: Settings) -> PurgedArea | None:
                 *(artifact_keys.static_layer_prefix(sha) for sha in set(maps) - shared_maps)]
     keys = [key for prefix in prefixes for key in store.list(prefix)]
     keys += [key for _, key in shard_keys] + [key for _, key in logs]
-    keys += _derived_keys(store, outputs, others)
+    keys += _derived_keys(store, outputs, others, stables)
     removed += _remove(store, keys, area_id)
     with session_scope() as s:
         rows = repo.delete_feature_shards(s, [shard_id for shard_id, _ in shard_keys])
@@ -112,9 +114,10 @@ def _remove_uploads(store: BlobStore, uploads: list[tuple[str, str | None]], are
     return removed
 
 
-def _derived_keys(store: BlobStore, outputs: set[str], others: set[str]) -> list[str]:
+def _derived_keys(store: BlobStore, outputs: set[str], others: set[str], stables: set[str]) -> list[str]:
     """The blobs of the area's own stage outputs: models documents with the model files they name (unless
-    another area's models name the same file), their training checkpoints, and evaluation reports."""
+    another area's models name the same file), their training checkpoints, and evaluation reports with
+    their samples and their comparisons with the area's stable bundles."""
     keep = set()
     for key in others:
         keep |= _artifacts_named(store, key)
@@ -124,6 +127,7 @@ def _derived_keys(store: BlobStore, outputs: set[str], others: set[str]) -> list
         keys += store.list(f"{key}/") + store.list(f"checkpoints/{key}/")
         if key.endswith(".json"):
             keys += [key, artifact_keys.evaluation_samples(key)]
+            keys += [artifact_keys.stable_comparison(key, bundle_id) for bundle_id in sorted(stables)]
     return keys
 
 

@@ -94,6 +94,7 @@ def test_a_job_of_another_area_that_needs_the_area_refuses_its_deletion(settings
 
 
 def test_the_purge_keeps_what_another_areas_jobs_name_and_removes_the_rest(settings):
+    from storage import artifact_keys
     from storage import repositories as repo
     from storage.blobs import get_blob_store
     from storage.db import session_scope
@@ -113,15 +114,19 @@ def test_the_purge_keeps_what_another_areas_jobs_name_and_removes_the_rest(setti
     store.put_bytes("reports/evaluate/own.json", b"{}")
     store.put_bytes("reports/evaluate/own.samples.json", b"{}")
     store.put_bytes(f"logs/{area}/abc.mcap", b"log")
-    _job(area, output_keys=("models/train/own", "models/train/both", "reports/evaluate/own.json", "features/"))
+    job = _job(area, output_keys=("models/train/own", "models/train/both", "reports/evaluate/own.json", "features/"))
     _job(other, output_keys=("models/train/both", "models/train/theirs"))
+    stable = _bundle(area, job)
+    comparison = artifact_keys.stable_comparison("reports/evaluate/own.json", stable)
+    store.put_bytes(comparison, b"{}")
     with session_scope() as s:
+        repo.record_channel_event(s, area, stable, "stable", "auto_promoted", "the first bundle")
         assert repo.mark_area_deleting(s, area, _now())
 
     purged = purge(area, settings)
-    assert purged is not None and purged.blobs_removed == 6
+    assert purged is not None and purged.blobs_removed == 7
     gone = ["models/train/own/models.json", "models/artifacts/own-file", "checkpoints/models/train/own/m0.pt",
-            "reports/evaluate/own.json", "reports/evaluate/own.samples.json", f"logs/{area}/abc.mcap"]
+            "reports/evaluate/own.json", "reports/evaluate/own.samples.json", f"logs/{area}/abc.mcap", comparison]
     kept = ["models/train/both/models.json", "models/artifacts/both-file", "models/artifacts/shared-file",
             "models/train/theirs/models.json"]
     assert [k for k in gone if store.exists(k)] == []
