@@ -14,15 +14,22 @@ whole of an ever-growing list measures that list, not the service (docs/benchmar
 
 Writes DIR/soak-<backend>.json (every sample, the outcome counts, and the slope of RSS and CPU over the
 last 5 minutes with its standard error) and DIR/soak-<backend>.png (the trend plots).
+
+With --tracemalloc the API process traces its allocations (bench/memtrace/sitecustomize.py), and
+DIR/soak-<backend>-tracemalloc.txt lists what grew most between the start of the last 5 minutes and the
+end, by source line. Tracing slows the API, so such a run explains memory; its figures are not the service's.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import tempfile
 import threading
 import time
+import tracemalloc
 from pathlib import Path
 
 import httpx
@@ -183,8 +190,15 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--sample-s", type=float, default=10.0)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--tracemalloc", action="store_true", help="Name what the API's memory grows by")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    trace_dir = args.out / f"tracemalloc-{args.backend}"
+    if args.tracemalloc:
+        trace_dir.mkdir(exist_ok=True)
+        os.environ["BENCH_TRACEMALLOC_DIR"] = str(trace_dir)
+        os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parent / "memtrace"),
+                                                                 os.environ.get("PYTHONPATH")]))
     print(f"machine: {describe()}", flush=True)
     with tempfile.TemporaryDirectory(prefix="fleetcast-soak-") as tmp, \
             load_service.start(args.backend, Path(tmp)) as svc:
@@ -199,11 +213,16 @@ def main() -> None:
         _, cpu, last = sample(svc, 0.0, time.monotonic())
         samples: list[dict] = []
         end = time.monotonic() + args.minutes * 60
+        traced_tail = False
         while time.monotonic() < end:
             time.sleep(args.sample_s)
             row, cpu, last = sample(svc, cpu, last)
             samples.append(row)
             print(json.dumps({k: round(v, 3) for k, v in row.items()} | {"counts": dict(load.counts)}), flush=True)
+            if args.tracemalloc and not traced_tail and end - time.monotonic() <= 300.0:
+                traced_tail = _dump_snapshots(svc)
+        if args.tracemalloc:
+            _dump_snapshots(svc)
         stop.set()
         for th in threads:
             th.join(180)
@@ -220,6 +239,33 @@ def main() -> None:
     stem.with_suffix(".json").write_text(json.dumps(result, indent=1))
     plot(samples, stem.with_suffix(".png"), f"soak, {args.backend}: {svc.description[:90]}")
     print(json.dumps({k: v for k, v in result.items() if k != "samples"}, indent=1))
+    if args.tracemalloc:
+        growth = _snapshot_growth(trace_dir)
+        (args.out / f"soak-{args.backend}-tracemalloc.txt").write_text(growth)
+        print(growth)
+
+
+def _dump_snapshots(svc: load_service.Service) -> bool:
+    for pid in svc.api_pids():
+        os.kill(pid, signal.SIGUSR2)
+    time.sleep(15.0)  # a snapshot of a large heap takes seconds to write
+    return True
+
+
+def _snapshot_growth(trace_dir: Path, top: int = 25) -> str:
+    """What grew between each API process's first and last snapshot, by source line."""
+    lines = []
+    for first in sorted(trace_dir.glob("*-1.snap")):
+        pid = first.name.split("-")[0]
+        last = max(trace_dir.glob(f"{pid}-*.snap"), key=lambda p: int(p.stem.split("-")[1]))
+        if last == first:
+            continue
+        diff = tracemalloc.Snapshot.load(str(last)).compare_to(tracemalloc.Snapshot.load(str(first)), "lineno")
+        lines.append(f"API process {pid}: total {sum(d.size_diff for d in diff) / 2**20:+.2f} MiB traced, "
+                     f"from {first.name} to {last.name}; the lines that grew most:")
+        lines += [f"  {d.size_diff / 1024:+9.1f} KiB {d.count_diff:+7d} blocks  {d.traceback[0]}"
+                  for d in diff[:top]]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -151,6 +151,13 @@ def list_logs(session: Session, area_id: str, status: str | None = None, limit: 
     return list(session.scalars(q.limit(limit)))
 
 
+def count_logs(session: Session, area_id: str, status: str | None = None) -> int:
+    q = select(func.count()).select_from(DriveLogRecord).where(DriveLogRecord.area_id == area_id)
+    if status:
+        q = q.where(DriveLogRecord.status == status)
+    return int(session.scalar(q) or 0)
+
+
 def _page(session: Session, q, model, after: str | None, area_id: str, descending: bool):  # noqa: ANN001, ANN202
     """Keyset paging in (created_at, id) order: rows after the row `after`, which must be one of the
     area's (else PageCursorUnknown), so a page never skips or repeats a row while others are added."""

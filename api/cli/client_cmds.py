@@ -31,6 +31,7 @@ def upload(
     via: str = typer.Option("auto", help="auto: straight to the bucket where the service stores on S3, else "
                             "resumable through the API (tus); direct, tus, or single (one request, no resume)"),
     part_mib: int = typer.Option(16, min=1, max=64, help="Part size of a resumable upload through the API, MiB"),
+    parallel: int = typer.Option(4, min=1, max=16, help="Parts sent to the bucket at once (--via direct)"),
     obstacles_topic: str | None = typer.Option(None), url: str | None = URL, key: str | None = KEY,
 ) -> None:
     """Upload MCAP drive logs to an area. Resumable by default: run it again after an interruption and it
@@ -40,7 +41,7 @@ def upload(
     c = client(url, key)
     ids = []
     with upload_progress() as progress:
-        uploader = ResumableUploader(c, part_bytes=part_mib * 1024 * 1024,
+        uploader = ResumableUploader(c, part_bytes=part_mib * 1024 * 1024, parallel_parts=parallel,
                                      on_retry=lambda msg: progress.console.print(f"[yellow]{msg}[/yellow]"))
         for f in files:
             size = f.stat().st_size

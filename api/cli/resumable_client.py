@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,8 +62,13 @@ def file_sha256(path: Path, on_progress: Callable[[int], None] | None = None) ->
 
 class ResumableUploader:
     def __init__(self, client: FleetcastClient, part_bytes: int = 16 * 1024 * 1024, attempts: int = 8,
-                 max_wait_s: float = 30.0, on_retry: Callable[[str], None] | None = None) -> None:
-        self.c, self.part_bytes, self.on_retry = client, part_bytes, on_retry
+                 max_wait_s: float = 30.0, on_retry: Callable[[str], None] | None = None,
+                 parallel_parts: int = 4) -> None:
+        """`parallel_parts`: S3 parts sent at once on the direct path (each holds one part in memory); a
+        bucket takes parts in parallel, and one stream rarely fills a link to it."""
+        if parallel_parts < 1:
+            raise ValueError(f"parallel_parts must be at least 1, not {parallel_parts}")
+        self.c, self.part_bytes, self.on_retry, self.parallel_parts = client, part_bytes, on_retry, parallel_parts
         self.retrying = {"stop": stop_after_attempt(attempts), "retry": retry_if_exception(_transient),
                          "wait": wait_random_exponential(multiplier=0.5, max=max_wait_s), "reraise": True,
                          "before_sleep": self._note}
@@ -145,20 +152,27 @@ class ResumableUploader:
         listing = self._retry(lambda: self.c.get(f"{location}/parts", params={"first": 1, "count": 1}))
         stored = {p["number"]: p["size"] for p in listing["stored"]}
         start = sum(stored.values())
-        done, parts = start, 0
-        with httpx.Client(timeout=self.c.http.timeout) as bucket:  # presigned: no API key goes to the bucket
+        done, parts, lock = start, 0, threading.Lock()
+
+        def send(bucket: httpx.Client, number: int, url: str, length: int) -> None:
+            nonlocal done, parts
+            self._retry(lambda: self._put_part(bucket, url, path, (number - 1) * part, length))
+            with lock:
+                parts += 1
+                done += length
+                if on_progress:
+                    on_progress(done)
+
+        # presigned: no API key goes to the bucket; a connection per part in flight
+        limits = httpx.Limits(max_connections=self.parallel_parts)
+        with httpx.Client(timeout=self.c.http.timeout, limits=limits) as bucket, \
+                ThreadPoolExecutor(self.parallel_parts, thread_name_prefix="part") as pool:
             for first in range(1, count + 1, 100):
                 batch = self._retry(lambda f=first: self.c.get(f"{location}/parts", params={"first": f, "count": 100}))
-                for number_s, url in batch["urls"].items():
-                    number = int(number_s)
-                    length = min(part, size - (number - 1) * part)
-                    if stored.get(number) == length:
-                        continue
-                    self._retry(lambda n=number, u=url, ln=length: self._put_part(bucket, u, path, (n - 1) * part, ln))
-                    parts += 1
-                    done += length
-                    if on_progress:
-                        on_progress(done)
+                todo = [(int(n), url, min(part, size - (int(n) - 1) * part)) for n, url in batch["urls"].items()]
+                futures = [pool.submit(send, bucket, n, url, ln) for n, url, ln in todo if stored.get(n) != ln]
+                for future in futures:
+                    future.result()  # the first part that failed past its retries ends the run; a new run resumes
         self._retry(lambda: self.c.post(f"{location}/complete"))
         sent = time.perf_counter() - t0
         up = self.wait_verified(location)

@@ -25,8 +25,12 @@ from workers.stage_registry import per_log_stages, plan_stages
 
 
 def _split(session: Session, scope: AreaScope, area: Area, body: JobCreate) -> tuple[list[str], list[str]]:
-    valid = {r.id: r for r in repo.list_logs(session, area.id, status="valid")}
-    chosen = body.log_ids if body.log_ids is not None else sorted(valid, key=lambda i: valid[i].sha256)
+    # Named logs are read by id: a job's cost to create does not grow with the area's other logs.
+    if body.log_ids is not None:
+        chosen = list(body.log_ids)
+    else:
+        valid = repo.list_logs(session, area.id, status="valid")
+        chosen = [r.id for r in sorted(valid, key=lambda r: r.sha256)]
     rows = scoped.logs(session, scope, area.id, list(chosen) + list(body.eval_log_ids or []))
     for log_id in list(chosen) + list(body.eval_log_ids or []):
         row = rows.get(log_id)
@@ -43,8 +47,9 @@ def _split(session: Session, scope: AreaScope, area: Area, body: JobCreate) -> t
         n_eval = max(1, math.ceil(len(ordered) * body.eval_fraction)) if len(ordered) > 1 else 0
         train_ids, eval_ids = ordered[: len(ordered) - n_eval], ordered[len(ordered) - n_eval:]
     if not train_ids or not eval_ids:
+        n_valid = repo.count_logs(session, area.id, "valid")
         raise ApiError(422, "invalid_job", f"a job needs at least one training and one held-out log; "
-                       f"area {area.name!r} has {len(valid)} valid log(s) and this split gives "
+                       f"area {area.name!r} has {n_valid} valid log(s) and this split gives "
                        f"{len(train_ids)} for training and {len(eval_ids)} for evaluation")
     return train_ids, eval_ids
 
