@@ -9,6 +9,7 @@ import subprocess
 import sys
 import uuid
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -113,6 +114,29 @@ def _production(tmp: Path) -> Iterator[Service]:
         admin.dispose()
         with sa.create_engine(POSTGRES_ADMIN_URL, isolation_level="AUTOCOMMIT").connect() as c:
             c.execute(sa.text(f'DROP DATABASE IF EXISTS "{db}" WITH (FORCE)'))
+
+
+@contextmanager
+def throwaway_database(prefix: str) -> Iterator[str]:
+    """A fresh Postgres database, dropped afterwards; its URL. Skips the test where Postgres is not there."""
+    import sqlalchemy as sa
+
+    admin = sa.create_engine(POSTGRES_ADMIN_URL, isolation_level="AUTOCOMMIT")
+    try:
+        with admin.connect() as c:
+            c.execute(sa.text("SELECT 1"))
+    except Exception as e:  # the production path needs the service; say so
+        admin.dispose()
+        pytest.skip(f"needs Postgres at 127.0.0.1:5432: {e}")
+    db = f"{prefix}_{uuid.uuid4().hex[:10]}"
+    with admin.connect() as c:
+        c.execute(sa.text(f'CREATE DATABASE "{db}"'))
+    try:
+        yield f"postgresql+psycopg2://postgres@127.0.0.1:5432/{db}"
+    finally:
+        with admin.connect() as c:
+            c.execute(sa.text(f'DROP DATABASE IF EXISTS "{db}" WITH (FORCE)'))
+        admin.dispose()
 
 
 def _http_ok(url: str) -> bool:

@@ -18,7 +18,7 @@ import httpx
 import pytest
 
 from api.services.ingest_limit import BURST_S, MB, IngestLimiter, RedisIngestLimiter
-from tests.e2e.conftest import POSTGRES_ADMIN_URL, REDIS_URL
+from tests.e2e.conftest import REDIS_URL, throwaway_database
 from tests.support import free_port, stop, wait_http_ready
 
 REDIS_DB = 12  # of its own; the keys are named per test and removed after it
@@ -62,59 +62,45 @@ def test_a_process_whose_redis_is_down_keeps_its_even_share(caplog) -> None:  # 
 
 
 def test_two_api_processes_share_one_ingest_budget(tmp_path):
-    import sqlalchemy as sa
-
     client = _redis()
-    try:
-        admin = sa.create_engine(POSTGRES_ADMIN_URL, isolation_level="AUTOCOMMIT")
-        with admin.connect() as c:
-            c.execute(sa.text("SELECT 1"))
-    except Exception as e:
-        pytest.skip(f"needs Postgres at 127.0.0.1:5432: {e}")
-    db, scope = f"fleetcast_ingest_{uuid.uuid4().hex[:10]}", f"test-{uuid.uuid4().hex[:8]}"
-    with admin.connect() as c:
-        c.execute(sa.text(f'CREATE DATABASE "{db}"'))
+    scope = f"test-{uuid.uuid4().hex[:8]}"
     budget_mb_s, uploads, size = 4.0, 8, 1_500_000
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
-    env.update({"FLEETCAST_HOME_DIR": str(tmp_path / "home"),
-                "FLEETCAST_DATABASE_URL": f"postgresql+psycopg2://postgres@127.0.0.1:5432/{db}",
-                "FLEETCAST_BROKER_URL": f"{REDIS_URL}/{REDIS_DB}",
-                "FLEETCAST_RESULT_BACKEND": f"{REDIS_URL}/{REDIS_DB}",
-                "FLEETCAST_INGEST_MB_PER_S": str(budget_mb_s), "FLEETCAST_INGEST_BUDGET_SCOPE": scope})
-    cli = [sys.executable, "-m", "api.cli.main"]
-    port = free_port()
-    api = None
-    try:
+    with throwaway_database("fleetcast_ingest") as database_url:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("FLEETCAST_")}
+        env.update({"FLEETCAST_HOME_DIR": str(tmp_path / "home"), "FLEETCAST_DATABASE_URL": database_url,
+                    "FLEETCAST_BROKER_URL": f"{REDIS_URL}/{REDIS_DB}",
+                    "FLEETCAST_RESULT_BACKEND": f"{REDIS_URL}/{REDIS_DB}",
+                    "FLEETCAST_INGEST_MB_PER_S": str(budget_mb_s), "FLEETCAST_INGEST_BUDGET_SCOPE": scope})
+        cli = [sys.executable, "-m", "api.cli.main"]
+        port = free_port()
         subprocess.run([*cli, "migrate"], env=env, check=True, capture_output=True)
         key = subprocess.run([*cli, "keys", "create", "--role", "admin", "--areas", "*"], env=env, check=True,
                              capture_output=True, text=True).stdout.strip().split()[-1]
         api = subprocess.Popen([*cli, "serve", "--port", str(port), "--no-worker", "--no-migrate", "--api-processes",
                                 "2"], env=env, stdout=open(tmp_path / "api.log", "wb"), stderr=subprocess.STDOUT,
                                start_new_session=True)
-        url, headers = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {key}"}
-        wait_http_ready(url, api, tmp_path / "api.log")
-        httpx.post(f"{url}/v1/areas", headers=headers, json={
-            "name": "ingest", "geofence": GEOFENCE, "origin_lat": 34.14, "origin_lon": -118.36}).raise_for_status()
+        try:
+            url, headers = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {key}"}
+            wait_http_ready(url, api, tmp_path / "api.log")
+            httpx.post(f"{url}/v1/areas", headers=headers, json={
+                "name": "ingest", "geofence": GEOFENCE, "origin_lat": 34.14, "origin_lon": -118.36}).raise_for_status()
 
-        def upload(i: int) -> int:
-            with httpx.Client(base_url=url, headers=headers, timeout=60) as c:  # a connection each
-                return c.post("/v1/areas/ingest/logs", content=os.urandom(size)).status_code
+            def upload(i: int) -> int:
+                with httpx.Client(base_url=url, headers=headers, timeout=60) as c:  # a connection each
+                    return c.post("/v1/areas/ingest/logs", content=os.urandom(size)).status_code
 
-        t0 = time.monotonic()
-        with ThreadPoolExecutor(uploads) as pool:
-            statuses = list(pool.map(upload, range(uploads)))
-        elapsed = time.monotonic() - t0
-        assert statuses == [201] * uploads, statuses
-        # One bucket: the bytes of all uploads together, less one burst, at the host's budget. Two buckets
-        # (a process each) would take half that: the bound is from below, so a slow machine cannot fail it.
-        floor = (uploads * size / MB - budget_mb_s * BURST_S) / budget_mb_s
-        assert elapsed >= 0.95 * floor, (elapsed, floor)
-        takers = {c["name"] for c in client.client_list() if c["name"].startswith("fleetcast-ingest:")}
-        assert len(takers) == 2, takers  # both API processes took from it
-    finally:
-        if api is not None:
+            t0 = time.monotonic()
+            with ThreadPoolExecutor(uploads) as pool:
+                statuses = list(pool.map(upload, range(uploads)))
+            elapsed = time.monotonic() - t0
+            assert statuses == [201] * uploads, statuses
+            # One bucket: the bytes of all uploads together, less one burst, at the host's budget. Two
+            # buckets (a process each) would take half that: the bound is from below, so a slow machine
+            # cannot fail it.
+            floor = (uploads * size / MB - budget_mb_s * BURST_S) / budget_mb_s
+            assert elapsed >= 0.95 * floor, (elapsed, floor)
+            takers = {c["name"] for c in client.client_list() if c["name"].startswith("fleetcast-ingest:")}
+            assert len(takers) == 2, takers  # both API processes took from it
+        finally:
             stop(api)
-        admin.dispose()
-        with sa.create_engine(POSTGRES_ADMIN_URL, isolation_level="AUTOCOMMIT").connect() as c:
-            c.execute(sa.text(f'DROP DATABASE IF EXISTS "{db}" WITH (FORCE)'))
-        client.delete(RedisIngestLimiter.PREFIX + scope)
+            client.delete(RedisIngestLimiter.PREFIX + scope)
