@@ -191,12 +191,17 @@ def main() -> None:
     parser.add_argument("--sample-s", type=float, default=10.0)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--tracemalloc", action="store_true", help="Name what the API's memory grows by")
+    parser.add_argument("--sqlite-cache-kib", type=int, default=None,
+                        help="Cap the API's SQLite page caches (SQLite's default: 2,000 KiB a connection)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     trace_dir = args.out / f"tracemalloc-{args.backend}"
     if args.tracemalloc:
         trace_dir.mkdir(exist_ok=True)
         os.environ["BENCH_TRACEMALLOC_DIR"] = str(trace_dir)
+    if args.sqlite_cache_kib is not None:
+        os.environ["BENCH_SQLITE_CACHE_KIB"] = str(args.sqlite_cache_kib)
+    if args.tracemalloc or args.sqlite_cache_kib is not None:
         os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parent / "memtrace"),
                                                                  os.environ.get("PYTHONPATH")]))
     print(f"machine: {describe()}", flush=True)
