@@ -51,20 +51,28 @@ def jobs_blocking_area_deletion(session: Session, area_id: str) -> list[Job]:
     other areas that train on its logs (a base area) or start from one of its bundles."""
     log_ids = set(session.scalars(select(DriveLogRecord.id).where(DriveLogRecord.area_id == area_id)))
     bundle_ids = set(session.scalars(select(Bundle.id).where(Bundle.area_id == area_id)))
-    blocking = []
-    for job in session.scalars(select(Job).where(Job.state.in_(("queued", "running")))):
-        spec = job.spec or {}
-        reads = set(spec.get("train_log_ids") or []) | set(spec.get("eval_log_ids") or [])
-        if (job.area_id == area_id or reads & log_ids or spec.get("warm_start_bundle_id") in bundle_ids
-                or area_id in (spec.get("base_area_ids") or [])):
-            blocking.append(job)
-    return blocking
+    return [job for job in _active_jobs(session)
+            if job.area_id == area_id or _logs_read(job) & log_ids
+            or (job.spec or {}).get("warm_start_bundle_id") in bundle_ids
+            or area_id in ((job.spec or {}).get("base_area_ids") or [])]
 
 
-def shas_held_elsewhere(session: Session, area_id: str, column) -> set[str]:  # noqa: ANN001 - a sha256 column
-    """Content hashes (of logs or maps: `column`) that another area holds too: what they share is kept."""
-    model = column.class_
-    return set(session.scalars(select(column).where(model.area_id != area_id)))
+def _active_jobs(session: Session) -> list[Job]:
+    return list(session.scalars(select(Job).where(Job.state.in_(("queued", "running")))))
+
+
+def _logs_read(job: Job) -> set[str]:
+    """The ids of the logs a job trains or evaluates on."""
+    spec = job.spec or {}
+    return set(spec.get("train_log_ids") or []) | set(spec.get("eval_log_ids") or [])
+
+
+def shas_held_elsewhere(session: Session, area_id: str, column, shas: set[str],  # noqa: ANN001 - a sha256 column
+                        batch: int = 500) -> set[str]:
+    """Which of `shas` (of logs or maps: `column`) another area holds too: what they share is kept."""
+    model, wanted = column.class_, sorted(shas)
+    return {sha for i in range(0, len(wanted), batch)
+            for sha in session.scalars(select(column).where(column.in_(wanted[i:i + batch]), model.area_id != area_id))}
 
 
 def output_keys_outside(session: Session, area_id: str) -> set[str]:
@@ -212,8 +220,7 @@ def logs_past_retention(session: Session, now: datetime, limit: int = 500) -> li
 
 def jobs_using_log(session: Session, log_id: str) -> list[Job]:
     """Queued or running jobs (of any area: a base job reads other areas' logs) that train or evaluate on it."""
-    active = session.scalars(select(Job).where(Job.state.in_(("queued", "running"))))
-    return [j for j in active if log_id in (j.spec.get("train_log_ids") or []) + (j.spec.get("eval_log_ids") or [])]
+    return [j for j in _active_jobs(session) if log_id in _logs_read(j)]
 
 
 def count_logs_with_sha(session: Session, sha256: str) -> int:

@@ -29,8 +29,11 @@ class AreaScope:
     areas: tuple[str, ...]
 
     def clause(self) -> ColumnElement[bool]:
-        named = true() if ALL_AREAS in self.areas else Area.name.in_(self.areas)
-        return and_(Area.deleting_since.is_(None), named)
+        return and_(Area.deleting_since.is_(None), self.named())
+
+    def named(self) -> ColumnElement[bool]:
+        """The areas the key names, whatever their state."""
+        return true() if ALL_AREAS in self.areas else Area.name.in_(self.areas)
 
 
 def areas(session: Session, scope: AreaScope) -> list[Area]:
@@ -44,8 +47,8 @@ def area(session: Session, scope: AreaScope, name: str) -> Area | None:
 def area_being_deleted(session: Session, scope: AreaScope, name: str) -> bool:
     """Whether an area of this name, in scope but for its deletion, is being deleted: its name is not
     free yet."""
-    named = true() if ALL_AREAS in scope.areas else Area.name.in_(scope.areas)
-    return session.scalar(select(Area.id).where(Area.name == name, named, Area.deleting_since.is_not(None))) is not None
+    q = select(Area.id).where(Area.name == name, scope.named(), Area.deleting_since.is_not(None))
+    return session.scalar(q) is not None
 
 
 def job(session: Session, scope: AreaScope, job_id: str) -> tuple[Job, Area] | None:

@@ -78,8 +78,8 @@ def purge(area_id: str, settings: Settings) -> PurgedArea | None:
         logs = [(r.sha256, r.blob_key) for r in s.query(DriveLogRecord).filter(DriveLogRecord.area_id == area_id)]
         maps = [m.sha256 for m in s.query(MapVersion).filter(MapVersion.area_id == area_id)]
         uploads = [(u.id, u.s3_upload_id) for u in s.query(UploadSession).filter(UploadSession.area_id == area_id)]
-        shared_logs = repo.shas_held_elsewhere(s, area_id, DriveLogRecord.sha256)
-        shared_maps = repo.shas_held_elsewhere(s, area_id, MapVersion.sha256)
+        shared_logs = repo.shas_held_elsewhere(s, area_id, DriveLogRecord.sha256, {sha for sha, _ in logs})
+        shared_maps = repo.shas_held_elsewhere(s, area_id, MapVersion.sha256, set(maps))
         shard_keys = [(sh.id, sh.blob_key) for sha in {sha for sha, _ in logs} - shared_logs
                       for sh in repo.feature_shards_of(s, sha)]
         others = repo.output_keys_outside(s, area_id)
